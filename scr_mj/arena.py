@@ -1,0 +1,160 @@
+"""MJCF model of the crowd arena: a robot and N humans as planar discs with velocity servos.
+
+`assets/arena.xml` holds what every arena shares (floor, lights, cameras). `build_arena_xml`
+adds, for a given crowd size and dynamics mode, one body per agent on two slide joints (x, y)
+carrying a vertical capsule (a disc of the agent's radius seen from above; capsule-capsule
+contacts are analytic, about 5x cheaper than cylinder-cylinder ones),
+two velocity actuators per agent and a goal marker site per agent. Element names are
+snake_case with an index suffix (``human_3``, ``human_x_3``, ``human_vx_3``, ``human_goal_3``);
+the robot's have none (``robot``, ``robot_x``, ``robot_vx``, ``robot_goal``).
+
+Dynamics modes:
+
+* ``dynamic``: each axis is driven by a MuJoCo velocity servo (force ``kv * (v_cmd - v)``) with a
+  force limit ``mass * max_accel``, so an agent accelerates at most ``max_accel`` per axis. Agent
+  discs collide with each other (frictionless, condim 1): bodies push each other. Physics steps
+  at ``DYNAMIC_TIMESTEP``.
+* ``kinematic``: contacts are disabled and the task sets every agent's joint velocity to its
+  command at the start of each control step; the (unlimited) servo then holds it exactly, so
+  positions follow CrowdNav's ``p += v * dt``. Overlaps are detected geometrically by the task.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import dataclasses
+from importlib import resources
+
+from lxml import etree
+
+#: Physics step of the dynamic mode (10 substeps per 0.25 s control step).
+DYNAMIC_TIMESTEP = 0.025
+#: Physics step of the kinematic mode: motion is piecewise linear, so one step per control step
+#: is exact (the task computes the continuous minimum distance analytically).
+KINEMATIC_TIMESTEP = 0.25
+DYNAMICS_MODES = ("dynamic", "kinematic")
+
+ROBOT_COLOR = (1.0, 0.55, 0.1, 1.0)
+ROBOT_GOAL_COLOR = (0.85, 0.1, 0.1, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentBody:
+    """Physical parameters of one kind of agent (robot or human).
+
+    Attributes:
+        radius: disc radius in metres (CrowdNav: 0.3 for everyone).
+        height: height of the capsule in metres.
+        mass: body mass in kg.
+        max_accel: per-axis acceleration limit of the velocity servo in m/s^2 (dynamic mode).
+        servo_time_constant: time constant mass / kv of the servo in s, i.e. how fast the
+            velocity error decays once the force is below its limit (dynamic mode).
+    """
+
+    radius: float
+    height: float
+    mass: float
+    max_accel: float
+    servo_time_constant: float = 0.05
+
+
+#: A walking adult: 70 kg; pedestrians start, stop and swerve at up to about 2-3 m/s^2, so
+#: 3 m/s^2 per axis (reaching 1 m/s from rest in 0.33 s) is a generous but plausible limit.
+HUMAN_BODY = AgentBody(radius=0.3, height=1.7, mass=70.0, max_accel=3.0)
+#: A small holonomic service robot: 30 kg, 2 m/s^2 per axis (0.5 s from rest to 1 m/s), in the
+#: range of indoor mobile bases whose drives are tuned for people around them.
+ROBOT_BODY = AgentBody(radius=0.3, height=0.8, mass=30.0, max_accel=2.0)
+
+# Kinematic servos: the command is set as the joint velocity, so the servo only has to keep
+# it; a gain this large (and no force limit) keeps it against any residual force.
+_KINEMATIC_KV = 1.0e6
+_CONTROL_LIMIT = 3.0  # m/s, well above any v_pref the scenes draw (max 1.5)
+
+
+def human_color(index: int, num_humans: int) -> tuple[float, float, float, float]:
+    """Distinct colour of human `index` among `num_humans` (hues spread evenly, robot-free)."""
+    # Hues from cyan through blue, purple and green keep clear of the robot's orange.
+    hue = (0.25 + 0.65 * index / max(num_humans, 1)) % 1.0
+    r, g, b = colorsys.hsv_to_rgb(hue, 0.65, 0.85)
+    return (r, g, b, 1.0)
+
+
+def _fmt(*values: float) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
+
+
+def _add_agent(worldbody, actuator, name: str, suffix: str, body: AgentBody, rgba, dynamics: str):
+    """Adds one agent body, its two actuators and its goal site."""
+    z = body.height / 2
+    agent = etree.SubElement(worldbody, "body", name=f"{name}{suffix}", pos=_fmt(0, 0, z))
+    for axis, vec in (("x", "1 0 0"), ("y", "0 1 0")):
+        etree.SubElement(
+            agent, "joint", name=f"{name}_{axis}{suffix}", type="slide", axis=vec,
+            damping="0", armature="0", limited="false",
+        )
+    etree.SubElement(
+        agent, "geom", name=f"{name}_geom{suffix}", type="capsule",
+        size=_fmt(body.radius, max(body.height / 2 - body.radius, 0.01)), mass=_fmt(body.mass),
+        rgba=_fmt(*rgba),
+        contype="1", conaffinity="1", condim="1", friction="0 0 0",
+    )
+    goal_rgba = ROBOT_GOAL_COLOR if name == "robot" else (rgba[0], rgba[1], rgba[2], 0.6)
+    etree.SubElement(
+        worldbody, "site", name=f"{name}_goal{suffix}", type="cylinder",
+        size=_fmt(0.12 if name == "robot" else 0.08, 0.005), pos=_fmt(0, 0, 0.006),
+        rgba=_fmt(*goal_rgba),
+    )
+    if dynamics == "dynamic":
+        kv = body.mass / body.servo_time_constant
+        force = body.mass * body.max_accel
+        limits = dict(forcelimited="true", forcerange=_fmt(-force, force))
+    else:
+        kv = _KINEMATIC_KV
+        limits = dict(forcelimited="false")
+    for axis in ("x", "y"):
+        etree.SubElement(
+            actuator, "velocity", name=f"{name}_v{axis}{suffix}", joint=f"{name}_{axis}{suffix}",
+            kv=_fmt(kv), ctrllimited="true", ctrlrange=_fmt(-_CONTROL_LIMIT, _CONTROL_LIMIT),
+            **limits,
+        )
+
+
+def build_arena_xml(
+    num_humans: int,
+    dynamics: str = "dynamic",
+    robot_body: AgentBody = ROBOT_BODY,
+    human_body: AgentBody = HUMAN_BODY,
+) -> str:
+    """Returns the MJCF string of an arena with one robot and `num_humans` humans.
+
+    Args:
+        num_humans: number of human bodies in the model (the task's maximum crowd size).
+        dynamics: ``"dynamic"`` or ``"kinematic"`` (see the module docstring).
+        robot_body: physical parameters of the robot.
+        human_body: physical parameters of every human (per-episode radii are set on the
+            compiled model by the task).
+
+    Raises:
+        ValueError: on an unknown dynamics mode or a negative crowd size.
+    """
+    if dynamics not in DYNAMICS_MODES:
+        raise ValueError(f"dynamics must be one of {DYNAMICS_MODES}, got {dynamics!r}")
+    if not isinstance(num_humans, int) or num_humans < 0:
+        raise ValueError(f"num_humans must be a non-negative int, got {num_humans!r}")
+    text = resources.files("scr_mj.assets").joinpath("arena.xml").read_bytes()
+    root = etree.fromstring(text)
+    option = root.find("option")
+    if dynamics == "dynamic":
+        option.set("timestep", _fmt(DYNAMIC_TIMESTEP))
+    else:
+        option.set("timestep", _fmt(KINEMATIC_TIMESTEP))
+        etree.SubElement(option, "flag", contact="disable")
+    worldbody = root.find("worldbody")
+    actuator = etree.SubElement(root, "actuator")
+    _add_agent(worldbody, actuator, "robot", "", robot_body, ROBOT_COLOR, dynamics)
+    for i in range(num_humans):
+        _add_agent(
+            worldbody, actuator, "human", f"_{i}", human_body, human_color(i, num_humans),
+            dynamics,
+        )
+    return etree.tostring(root, pretty_print=True).decode()

@@ -1,0 +1,247 @@
+"""Scene generators: where the robot and the humans start and where they go.
+
+Each generator draws from a `numpy.random.RandomState` in exactly CrowdNav's order (its
+``generate_*_human`` functions on the reseeded global RNG), so case ``k`` of a phase, drawn from
+``RandomState(CASE_SEED_OFFSETS[phase] + k)``, is CrowdNav's case ``k``: our 500 test scenes are
+CrowdNav's 500 test scenes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+#: First seed of each phase's cases (CrowdNav: val 0-99, test 1000-1499, train 2000+).
+CASE_SEED_OFFSETS = {"train": 2000, "val": 0, "test": 1000}
+#: Number of cases per phase (CrowdNav's train size is uint32 max - 2000).
+CASE_COUNTS = {"train": int(np.iinfo(np.uint32).max) - 2000, "val": 100, "test": 500}
+PHASES = tuple(CASE_SEED_OFFSETS)
+
+#: The robot's start and goal in every CrowdNav scene.
+ROBOT_START = (0.0, -4.0)
+ROBOT_GOAL = (0.0, 4.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneParams:
+    """Geometry of the scene generators (CrowdNav's env.config defaults).
+
+    Attributes:
+        circle_radius: radius of the circle humans start on (m).
+        square_width: side of the square-crossing box (m).
+        discomfort_dist: extra clearance between sampled starts (and goals) (m).
+        robot_radius: robot disc radius (m).
+        robot_v_pref: robot preferred (and maximum) speed (m/s).
+        human_radius: human disc radius when attributes are not randomised (m).
+        human_v_pref: human preferred speed when attributes are not randomised (m/s).
+        randomize_attributes: draw each human's v_pref ~ U(0.5, 1.5) and radius ~ U(0.3, 0.5).
+    """
+
+    circle_radius: float = 4.0
+    square_width: float = 10.0
+    discomfort_dist: float = 0.2
+    robot_radius: float = 0.3
+    robot_v_pref: float = 1.0
+    human_radius: float = 0.3
+    human_v_pref: float = 1.0
+    randomize_attributes: bool = False
+
+
+@dataclasses.dataclass
+class Scene:
+    """Start state of one episode. Arrays have one row per human actually in the scene."""
+
+    robot_position: np.ndarray  # (2,)
+    robot_goal: np.ndarray  # (2,)
+    robot_radius: float
+    robot_v_pref: float
+    human_positions: np.ndarray  # (H, 2)
+    human_goals: np.ndarray  # (H, 2)
+    human_radii: np.ndarray  # (H,)
+    human_v_prefs: np.ndarray  # (H,)
+
+    @property
+    def human_num(self) -> int:
+        return len(self.human_radii)
+
+
+class _Builder:
+    """Places agents one at a time with CrowdNav's rejection rules."""
+
+    def __init__(self, rng: np.random.RandomState, params: SceneParams):
+        self.rng = rng
+        self.params = params
+        # Placed agents: [px, py, gx, gy, radius]; the robot counts as the first agent.
+        self.agents = [(*ROBOT_START, *ROBOT_GOAL, params.robot_radius)]
+        self.v_prefs: list[float] = []
+
+    def _attributes(self) -> tuple[float, float]:
+        if self.params.randomize_attributes:
+            v_pref = self.rng.uniform(0.5, 1.5)
+            radius = self.rng.uniform(0.3, 0.5)
+            return radius, v_pref
+        return self.params.human_radius, self.params.human_v_pref
+
+    def _clear(self, x: float, y: float, radius: float, fields: tuple[int, ...]) -> bool:
+        """True if (x, y) keeps the clearance to every earlier agent's position/goal fields."""
+        for agent in self.agents:
+            min_dist = radius + agent[4] + self.params.discomfort_dist
+            for f in fields:
+                if np.hypot(x - agent[f], y - agent[f + 1]) < min_dist:
+                    return False
+        return True
+
+    def add(self, px, py, gx, gy, radius, v_pref):
+        self.agents.append((px, py, gx, gy, radius))
+        self.v_prefs.append(v_pref)
+
+    def circle_human(self):
+        rng, p = self.rng, self.params
+        radius, v_pref = self._attributes()
+        while True:
+            angle = rng.random_sample() * np.pi * 2
+            px_noise = (rng.random_sample() - 0.5) * v_pref
+            py_noise = (rng.random_sample() - 0.5) * v_pref
+            px = p.circle_radius * np.cos(angle) + px_noise
+            py = p.circle_radius * np.sin(angle) + py_noise
+            # CrowdNav rejects a start near an earlier agent's position or goal.
+            if self._clear(px, py, radius, (0, 2)):
+                break
+        self.add(px, py, -px, -py, radius, v_pref)
+
+    def square_human(self):
+        rng, p = self.rng, self.params
+        radius, v_pref = self._attributes()
+        sign = -1 if rng.random_sample() > 0.5 else 1
+        while True:
+            px = rng.random_sample() * p.square_width * 0.5 * sign
+            py = (rng.random_sample() - 0.5) * p.square_width
+            if self._clear(px, py, radius, (0,)):
+                break
+        while True:
+            gx = rng.random_sample() * p.square_width * 0.5 * -sign
+            gy = (rng.random_sample() - 0.5) * p.square_width
+            if self._clear(gx, gy, radius, (2,)):
+                break
+        self.add(px, py, gx, gy, radius, v_pref)
+
+    def static_box_human(self, width: float = 4.0, height: float = 8.0):
+        rng = self.rng
+        radius, v_pref = self._attributes()
+        sign = -1 if rng.random_sample() > 0.5 else 1
+        while True:
+            px = rng.random_sample() * width * 0.5 * sign
+            py = (rng.random_sample() - 0.5) * height
+            if self._clear(px, py, radius, (0,)):
+                break
+        self.add(px, py, px, py, radius, v_pref)
+
+    def scene(self) -> Scene:
+        p = self.params
+        humans = np.array(self.agents[1:], dtype=float).reshape(-1, 5)
+        return Scene(
+            robot_position=np.array(ROBOT_START, dtype=float),
+            robot_goal=np.array(ROBOT_GOAL, dtype=float),
+            robot_radius=p.robot_radius,
+            robot_v_pref=p.robot_v_pref,
+            human_positions=humans[:, 0:2].copy(),
+            human_goals=humans[:, 2:4].copy(),
+            human_radii=humans[:, 4].copy(),
+            human_v_prefs=np.array(self.v_prefs, dtype=float),
+        )
+
+
+def circle_crossing(rng, human_num: int, params: SceneParams = SceneParams()) -> Scene:
+    """Humans start near a circle of radius 4 m and head for the opposite point."""
+    b = _Builder(rng, params)
+    for _ in range(human_num):
+        b.circle_human()
+    return b.scene()
+
+
+def square_crossing(rng, human_num: int, params: SceneParams = SceneParams()) -> Scene:
+    """Humans start on one side of a 10 m square and head for a point on the other side."""
+    b = _Builder(rng, params)
+    for _ in range(human_num):
+        b.square_human()
+    return b.scene()
+
+
+# CrowdNav's `mixed` rule: the crowd size distributions of static and dynamic scenes.
+MIXED_STATIC_HUMAN_NUM = {0: 0.05, 1: 0.2, 2: 0.2, 3: 0.3, 4: 0.1, 5: 0.15}
+MIXED_DYNAMIC_HUMAN_NUM = {1: 0.3, 2: 0.3, 3: 0.2, 4: 0.1, 5: 0.1}
+
+
+def mixed(rng, human_num: int | None = None, params: SceneParams = SceneParams()) -> Scene:
+    """CrowdNav's mixed training scenes: 20% static crowds in a 4 x 8 m box, otherwise two circle
+    crossers and the rest square crossers.
+
+    Args:
+        human_num: ``None`` samples the crowd size from CrowdNav's distributions (variable
+            crowds); an int fixes it (the SCR fork's variant).
+    """
+    b = _Builder(rng, params)
+    static = rng.random_sample() < 0.2
+    prob = rng.random_sample()
+    if human_num is None:
+        table = MIXED_STATIC_HUMAN_NUM if static else MIXED_DYNAMIC_HUMAN_NUM
+        for key, value in sorted(table.items()):
+            if prob - value <= 0:
+                human_num = key
+                break
+            prob -= value
+        else:  # probabilities sum to 1 up to rounding
+            human_num = max(table)
+    for i in range(human_num):
+        if static:
+            b.static_box_human()
+        elif i < 2:
+            b.circle_human()
+        else:
+            b.square_human()
+    return b.scene()
+
+
+def static_obstacle(rng, human_num: int, params: SceneParams = SceneParams()) -> Scene:
+    """The SCR fork's `static` rule: circle crossers plus one human standing still at the origin
+    (goal = start, v_pref = 0), i.e. an obstacle on the robot's straight path."""
+    b = _Builder(rng, params)
+    for _ in range(max(human_num - 1, 0)):
+        b.circle_human()
+    if human_num > 0:
+        radius, _ = b._attributes()
+        b.add(0.0, 0.0, 0.0, 0.0, radius, 0.0)
+    return b.scene()
+
+
+def crossing_90(rng, human_num: int = 1, params: SceneParams = SceneParams()) -> Scene:
+    """The user study's scene: human 0 walks from (-4, 0) to (4, 0), across the robot's path
+    from (0, -4) to (0, 4) at 90 degrees; any further humans are circle crossers."""
+    b = _Builder(rng, params)
+    if human_num > 0:
+        b.add(-4.0, 0.0, 4.0, 0.0, params.human_radius, params.human_v_pref)
+    for _ in range(max(human_num - 1, 0)):
+        b.circle_human()
+    return b.scene()
+
+
+#: Scene rule name -> generator.
+SCENE_RULES = {
+    "circle_crossing": circle_crossing,
+    "square_crossing": square_crossing,
+    "mixed": mixed,
+    "static": static_obstacle,
+    "crossing_90": crossing_90,
+}
+
+
+def case_rng(phase: str, case: int) -> np.random.RandomState:
+    """The random state that draws case `case` of `phase` (CrowdNav's reseeding rule)."""
+    if phase not in CASE_SEED_OFFSETS:
+        raise ValueError(f"phase must be one of {PHASES}, got {phase!r}")
+    if not 0 <= case < CASE_COUNTS[phase]:
+        raise ValueError(
+            f"case must be in [0, {CASE_COUNTS[phase]}) for phase {phase!r}, got {case!r}"
+        )
+    return np.random.RandomState(CASE_SEED_OFFSETS[phase] + case)

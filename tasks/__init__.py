@@ -1,0 +1,156 @@
+"""scr_mj's dm_control tasks: a robot crossing a crowd of ORCA humans on MuJoCo physics.
+
+Usage, as with dm_control's suite::
+
+    from scr_mj.tasks import load
+    env = load("circle_crossing", task_kwargs={"phase": "test", "case": 0})
+    timestep = env.reset()
+    while not timestep.last():
+        timestep = env.step([0.0, 1.0])
+    print(env.task.last_step.event)
+
+Every factory takes ``time_limit``, ``random`` and ``environment_kwargs`` (passed on to
+`dm_control.rl.control.Environment`) plus the `CrowdNavTask` keyword arguments (``human_num``,
+``robot_visible``, ``dynamics``, ``reward``, ``phase``, ``case``, ...), and returns a
+`control.Environment`.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+
+from dm_control.rl import control
+from dm_control.utils import containers
+
+from scr_mj import arena
+
+from .crowd_nav import (
+    CONTROL_TIMESTEP,
+    DEFAULT_TIME_LIMIT,
+    EVENTS,
+    HUMAN_FIELDS,
+    ROBOT_FIELDS,
+    CrowdNavTask,
+    Lookahead,
+    Physics,
+    StepInfo,
+)
+
+SUITE = containers.TaggedTasks()
+
+__all__ = [
+    "ALL_TASKS", "CONTROL_TIMESTEP", "CrowdNavTask", "EVENTS", "HUMAN_FIELDS", "Lookahead",
+    "Physics", "ROBOT_FIELDS", "StepInfo", "SUITE", "load", "make_environment",
+]
+
+_TASK_KWARGS = frozenset(inspect.signature(CrowdNavTask.__init__).parameters) - {
+    "self", "scene_rule", "random", "time_limit", "control_timestep",
+}
+
+
+@functools.lru_cache(maxsize=16)
+def _arena_xml(num_humans: int, dynamics: str) -> str:
+    return arena.build_arena_xml(num_humans, dynamics)
+
+
+def make_environment(
+    scene_rule: str,
+    time_limit: float = DEFAULT_TIME_LIMIT,
+    random=None,
+    environment_kwargs=None,
+    control_timestep: float = CONTROL_TIMESTEP,
+    **task_kwargs,
+) -> control.Environment:
+    """Builds the physics and the task for `scene_rule` and wraps them in an Environment.
+
+    Raises:
+        ValueError: on an unknown keyword argument or a bad value (naming it).
+    """
+    unknown = set(task_kwargs) - _TASK_KWARGS
+    if unknown:
+        raise ValueError(
+            f"unknown task keyword argument(s) {sorted(unknown)}; known: {sorted(_TASK_KWARGS)}"
+        )
+    environment_kwargs = dict(environment_kwargs or {})
+    for reserved in ("time_limit", "control_timestep"):
+        if reserved in environment_kwargs:
+            raise ValueError(f"pass {reserved!r} to the task factory, not in environment_kwargs")
+    task = CrowdNavTask(
+        scene_rule=scene_rule, time_limit=time_limit, control_timestep=control_timestep,
+        random=random, **task_kwargs,
+    )
+    physics = Physics.from_xml_string(_arena_xml(task.max_humans, task.dynamics))
+    if task.dynamics == "dynamic":
+        substeps = max(1, round(control_timestep / arena.DYNAMIC_TIMESTEP))
+    else:
+        substeps = 1  # motion is linear within a control step: one physics step is exact
+    physics.model.opt.timestep = control_timestep / substeps
+    return control.Environment(
+        physics, task, time_limit=time_limit, control_timestep=control_timestep,
+        **environment_kwargs,
+    )
+
+
+def _factory(scene_rule: str, fixed: dict, defaults: dict):
+    """A suite-style factory for `scene_rule` with some task arguments fixed or defaulted."""
+
+    def factory(time_limit=DEFAULT_TIME_LIMIT, random=None, environment_kwargs=None, **kwargs):
+        kwargs = {**defaults, **kwargs}
+        clash = {k for k in set(kwargs) & set(fixed) if kwargs[k] != fixed[k]}
+        if clash:
+            name = sorted(clash)[0]
+            raise ValueError(
+                f"{name}={kwargs[name]!r} conflicts with this task, which fixes {name}="
+                f"{fixed[name]!r}; use the task without the suffix instead"
+            )
+        return make_environment(
+            scene_rule, time_limit=time_limit, random=random,
+            environment_kwargs=environment_kwargs, **{**kwargs, **fixed},
+        )
+
+    return factory
+
+
+_TASKS = {
+    # name: (scene rule, fixed task arguments, default task arguments, tags)
+    "circle_crossing": ("circle_crossing", {}, {}, ("benchmarking", "paper")),
+    "square_crossing": ("square_crossing", {}, {}, ("benchmarking",)),
+    "circle_crossing_invisible": ("circle_crossing", {"robot_visible": False}, {},
+                                  ("benchmarking", "paper", "invisible")),
+    "square_crossing_invisible": ("square_crossing", {"robot_visible": False}, {},
+                                  ("benchmarking", "invisible")),
+    # CrowdNav's mixed training scenes, with its sampled crowd sizes (0-5 humans).
+    "mixed": ("mixed", {}, {"human_num": None}, ("training", "variable_crowd")),
+    "static": ("static", {}, {}, ("extra",)),
+    # The user study's scene: one human crossing the robot's path at 90 degrees.
+    "crossing_90": ("crossing_90", {}, {"human_num": 1}, ("interactive",)),
+}
+
+for _name, (_rule, _fixed, _defaults, _tags) in _TASKS.items():
+    _fn = _factory(_rule, _fixed, _defaults)
+    _fn.__name__ = _name
+    _fn.__qualname__ = _name
+    _fn.__doc__ = f"The {_rule!r} scenes" + (
+        f" with {', '.join(f'{k}={v!r}' for k, v in _fixed.items())}." if _fixed else "."
+    )
+    SUITE.add(*_tags)(_fn)
+
+#: Names of every registered task.
+ALL_TASKS = tuple(SUITE)
+
+def load(task_name: str, task_kwargs=None, environment_kwargs=None) -> control.Environment:
+    """Returns the environment of a registered task.
+
+    Args:
+        task_name: a name in `ALL_TASKS`.
+        task_kwargs: keyword arguments of the task factory (``time_limit``, ``random`` and the
+            `CrowdNavTask` arguments).
+        environment_kwargs: keyword arguments of `control.Environment`.
+
+    Raises:
+        ValueError: on an unknown task name (or bad task arguments).
+    """
+    if task_name not in SUITE:
+        raise ValueError(f"unknown task {task_name!r}; available: {', '.join(ALL_TASKS)}")
+    return SUITE[task_name](environment_kwargs=environment_kwargs, **(task_kwargs or {}))

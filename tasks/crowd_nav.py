@@ -1,0 +1,579 @@
+"""The crowd navigation task: a robot crosses a crowd of ORCA humans on MuJoCo physics.
+
+Every control step (0.25 s):
+
+1. the robot's action (its velocity, m/s) becomes the command of its two velocity servos;
+2. each human's ORCA velocity, computed from its own view at the start of the step (itself with
+   its goal direction as preferred velocity, capped at 1 m/s; the other humans, and the robot
+   when visible, at their current velocities), becomes the command of its servos;
+3. MuJoCo integrates the physics substeps (``dynamic``: force-limited servos and contacts;
+   ``kinematic``: velocities held exactly, CrowdNav's ``p += v * dt``);
+4. the task measures the step's minimum surface distance robot-human over the whole step
+   (continuous, between the recorded substep states), and decides the event: collision
+   (distance < 0), success (robot within its radius of its goal at the end of the step),
+   timeout (time limit reached), discomfort (distance < 0.2 m), or none; then the reward by the
+   chosen preset. Collision and success end the episode with discount 0; a timeout ends it with
+   discount 1 (a truncation, done by dm_control's time limit).
+
+Differences from CrowdNav, on purpose: collision is the true minimum distance over the step
+with the humans' *new* velocities (CrowdNav sweeps their previous ones); the time limit is 25 s
+= 100 control steps (CrowdNav's check fires at 24 s); a collision or success on the last step
+counts as such, not as a timeout.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+
+import mujoco as mj
+import numba
+import numpy as np
+from dm_control import mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_env import specs
+
+from scr_mj import arena, rewards, scenes
+from scr_mj.geometry import candidate_min_surface_distances, path_min_surface_distance
+from scr_mj.humans import HumanCrowdPolicy
+
+CONTROL_TIMESTEP = 0.25
+DEFAULT_TIME_LIMIT = 25.0
+#: Where humans that are not in the current scene are parked (far outside the arena).
+PARKING_ORIGIN = np.array([100.0, 100.0])
+
+_BAD_QACC = int(mj.mjtWarning.mjWARN_BADQACC)
+
+EVENTS = ("success", "collision", "timeout", "discomfort", "none")
+
+# Observation layout (documented for users; the rows of `robot` and of `humans`).
+ROBOT_FIELDS = ("px", "py", "vx", "vy", "radius", "gx", "gy", "v_pref", "theta")
+HUMAN_FIELDS = ("px", "py", "vx", "vy", "radius")
+
+
+def _as_slice(indices):
+    """A slice for consecutive indices (reads through it are views, cheap), else an array."""
+    indices = np.asarray(indices)
+    if len(indices) and np.all(np.diff(indices) == 1):
+        return slice(int(indices[0]), int(indices[-1]) + 1)
+    return indices
+
+
+@numba.njit(cache=True)
+def _arrivals(positions, goals, radii, active, arrival_times, time):
+    """Records first arrivals (centre within the radius of the goal) of active humans at `time`
+    and returns whether the robot (row 0) is at its goal."""
+    for h in range(active.shape[0]):
+        j = h + 1
+        if active[h] and np.isnan(arrival_times[h]):
+            if math.hypot(positions[j, 0] - goals[j, 0], positions[j, 1] - goals[j, 1]) < radii[j]:
+                arrival_times[h] = time
+    return math.hypot(positions[0, 0] - goals[0, 0], positions[0, 1] - goals[0, 1]) < radii[0]
+
+
+@numba.njit(cache=True)
+def _fill_states(positions, velocities, radii, active, robot_constants, robot_out, humans_out):
+    """Writes robot full states (K, 9) and human observable states (H, 5; zero rows for humans
+    not in the scene). `positions`/`velocities`: (K, 2) robot rows, then (H, 2) human rows."""
+    k_num = robot_out.shape[0]
+    for k in range(k_num):
+        robot_out[k, 0] = positions[k, 0]
+        robot_out[k, 1] = positions[k, 1]
+        robot_out[k, 2] = velocities[k, 0]
+        robot_out[k, 3] = velocities[k, 1]
+        for c in range(robot_constants.shape[0]):
+            robot_out[k, 4 + c] = robot_constants[c]
+    for h in range(humans_out.shape[0]):
+        j = k_num + h
+        on = 1.0 if active[h] else 0.0
+        humans_out[h, 0] = positions[j, 0] * on
+        humans_out[h, 1] = positions[j, 1] * on
+        humans_out[h, 2] = velocities[j, 0] * on
+        humans_out[h, 3] = velocities[j, 1] * on
+        humans_out[h, 4] = radii[h + 1] * on
+
+
+class Physics(mujoco.Physics):
+    """Physics with named accessors for the crowd arena.
+
+    Positions and velocities are read from the agents' slide joints, located by name once per
+    model. `step` records the agents' positions after every substep, so the task can measure
+    the minimum distance over the whole control step.
+    """
+
+    def _reload_from_data(self, data):
+        self.__dict__.pop("_crowd_layout", None)  # a new model: locate the joints again
+        super()._reload_from_data(data)
+
+    def _layout(self):
+        try:
+            return self.__dict__["_crowd_layout"]
+        except KeyError:
+            layout = self.__dict__["_crowd_layout"] = self._build_layout()
+            return layout
+
+    def _build_layout(self):
+        model = self.model.ptr
+        names = ["robot"]
+        while mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, f"human_{len(names) - 1}") >= 0:
+            names.append(f"human_{len(names) - 1}")
+        qpos, qvel, ctrl, geoms, sites = [], [], [], [], []
+        for name in names:
+            kind, _, index = name.partition("_")
+            suffix = f"_{index}" if index else ""
+            for axis in ("x", "y"):
+                jnt = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
+                qpos.append(model.jnt_qposadr[jnt])
+                qvel.append(model.jnt_dofadr[jnt])
+                ctrl.append(mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
+            geoms.append(mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
+            sites.append(mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
+        return dict(
+            names=names, num_agents=len(names), qpos=_as_slice(qpos), qvel=_as_slice(qvel),
+            ctrl=_as_slice(ctrl), geoms=np.array(geoms), sites=np.array(sites),
+        )
+
+    # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
+    # The hot accessors read the raw MjData (the dm_control wrappers cost ~1 us per access).
+    def num_humans(self) -> int:
+        """Number of human bodies in the model (the task's maximum crowd size)."""
+        return self._layout()["num_agents"] - 1
+
+    def agent_positions(self) -> np.ndarray:
+        """(1 + H, 2) positions, robot first (a copy)."""
+        return self.data.ptr.qpos[self._layout()["qpos"]].reshape(-1, 2).copy()
+
+    def agent_velocities(self) -> np.ndarray:
+        """(1 + H, 2) velocities, robot first (a copy)."""
+        return self.data.ptr.qvel[self._layout()["qvel"]].reshape(-1, 2).copy()
+
+    def agent_radii(self) -> np.ndarray:
+        """(1 + H,) disc radii, robot first."""
+        return self.model.ptr.geom_size[self._layout()["geoms"], 0]
+
+    def set_agent_states(self, positions, velocities) -> None:
+        """Writes (1 + H, 2) positions and velocities into the joints."""
+        self.set_agent_velocities(velocities)
+        self.data.ptr.qpos[self._layout()["qpos"]] = np.asarray(positions, float).reshape(-1)
+
+    def set_agent_velocities(self, velocities) -> None:
+        """Writes (1 + H, 2) velocities into the joints."""
+        self.data.ptr.qvel[self._layout()["qvel"]] = np.asarray(velocities, float).reshape(-1)
+
+    def set_agent_velocity_commands(self, commands) -> None:
+        """Writes (1 + H, 2) velocity commands into the actuators (robot first)."""
+        self.data.ptr.ctrl[self._layout()["ctrl"]] = np.asarray(commands, float).reshape(-1)
+
+    def set_agent_radii(self, radii) -> None:
+        """Sets the disc radii (and the collision bounding radii) of all agents."""
+        layout = self._layout()
+        geoms = layout["geoms"]
+        radii = np.asarray(radii, dtype=float)
+        self.model.geom_size[geoms, 0] = radii
+        # Agents are vertical capsules: the bounding sphere reaches a cap's tip.
+        self.model.geom_rbound[geoms] = radii + self.model.geom_size[geoms, 1]
+
+    def set_goal_markers(self, goals) -> None:
+        """Moves the goal marker sites to (1 + H, 2) goals (robot first)."""
+        sites = self._layout()["sites"]
+        self.model.site_pos[sites, :2] = np.asarray(goals, dtype=float)
+
+    # -- named accessors ---------------------------------------------------------------------
+    def robot_position(self) -> np.ndarray:
+        return self.agent_positions()[0]
+
+    def robot_velocity(self) -> np.ndarray:
+        return self.agent_velocities()[0]
+
+    def human_positions(self) -> np.ndarray:
+        return self.agent_positions()[1:]
+
+    def human_velocities(self) -> np.ndarray:
+        return self.agent_velocities()[1:]
+
+    def min_surface_distance(self) -> float:
+        """Current minimum surface distance between the robot and any human (inf if none)."""
+        positions, radii = self.agent_positions(), self.agent_radii()
+        if len(positions) == 1:
+            return float("inf")
+        centre = np.linalg.norm(positions[1:] - positions[0], axis=1)
+        return float(np.min(centre - radii[1:] - radii[0]))
+
+    def substep_positions(self) -> np.ndarray:
+        """(S + 1, 1 + H, 2) agent positions at the start and after each substep of the last
+        `step` call (robot first)."""
+        return self.__dict__["_substep_positions"]
+
+    def step(self, nstep: int = 1) -> None:
+        """Advances `nstep` physics steps, recording the agents' positions after each."""
+        model, data = self.model.ptr, self.data.ptr
+        layout = self._layout()
+        index = layout["qpos"]
+        path = np.empty((nstep + 1, layout["num_agents"] * 2))
+        qpos = data.qpos
+        path[0] = qpos[index]
+        for k in range(nstep):
+            mj.mj_step(model, data)
+            path[k + 1] = qpos[index]
+        # Bring positions of bodies, geoms and sites up to date for renderers and users.
+        mj.mj_kinematics(model, data)
+        self.__dict__["_substep_positions"] = path.reshape(nstep + 1, -1, 2)
+        if data.warning[_BAD_QACC].number:  # what dm_control's check_invalid_state tests
+            raise control.PhysicsError(
+                f"physics diverged at t={data.time:.3f} s (bad accelerations)"
+            )
+
+
+@dataclasses.dataclass
+class StepInfo:
+    """What happened in the last control step.
+
+    Attributes:
+        event: one of `EVENTS`.
+        reward: the step's reward (the sum of `reward_terms`).
+        reward_terms: the named reward terms (`scr_mj.rewards.REWARD_TERMS`).
+        min_distance: minimum surface distance robot-human over the step (m; inf: no humans).
+        discomfort: whether 0 <= min_distance < discomfort distance (also on terminal steps).
+        human_commands: (H, 2) the ORCA velocities the humans were commanded.
+    """
+
+    event: str
+    reward: float
+    reward_terms: dict
+    min_distance: float
+    discomfort: bool
+    human_commands: np.ndarray
+
+
+Lookahead = collections.namedtuple(
+    "Lookahead",
+    ["human_states", "human_mask", "robot_states", "rewards", "dones", "events",
+     "min_distances"],
+)
+Lookahead.__doc__ = """One-step prediction for K candidate robot velocities.
+
+Attributes:
+    human_states: (H, 5) humans' next (px, py, vx, vy, radius) under this step's ORCA commands.
+    human_mask: (H,) which humans are in the scene.
+    robot_states: (K, 9) robot's next full state (the `robot` observation layout).
+    rewards: (K,) each candidate's reward.
+    dones: (K,) whether the episode would end (collision, success or time limit).
+    events: (K,) each candidate's event, as indices into `EVENTS`.
+    min_distances: (K,) each candidate's minimum surface distance over the step.
+"""
+
+
+class CrowdNavTask(base.Task):
+    """A robot crossing a crowd of ORCA humans. See the module docstring for a step.
+
+    Scenes: in phases ``val`` and ``test``, reset k plays case ``(case + k) mod size``, drawn
+    from ``RandomState(offset + case)`` as CrowdNav does (val 0-99, test 1000-1499). In phase
+    ``train`` cases count up from ``case`` (train seeds 2000+); with ``case=None`` the first one
+    is drawn from the task's random state, so ``random`` selects the training stream.
+    """
+
+    def __init__(
+        self,
+        scene_rule: str = "circle_crossing",
+        human_num: int | None = 5,
+        max_humans: int | None = None,
+        robot_visible: bool = True,
+        dynamics: str = "dynamic",
+        reward: str = "crowdnav",
+        reward_params: rewards.RewardParams = rewards.RewardParams(),
+        phase: str = "train",
+        case: int | None = None,
+        time_limit: float = DEFAULT_TIME_LIMIT,
+        control_timestep: float = CONTROL_TIMESTEP,
+        scene_params: scenes.SceneParams = scenes.SceneParams(),
+        random=None,
+    ):
+        """Initialises the task; every argument is checked and a bad one raises ValueError.
+
+        Args:
+            scene_rule: a key of `scr_mj.scenes.SCENE_RULES`.
+            human_num: humans per scene; ``None`` only for ``mixed`` (CrowdNav's sampled sizes).
+            max_humans: human bodies in the model (observations are padded to it); default
+                `human_num` (5 for sampled sizes).
+            robot_visible: whether humans see (and avoid) the robot.
+            dynamics: ``"dynamic"`` or ``"kinematic"`` (see `scr_mj.arena`).
+            reward: a preset of `scr_mj.rewards.REWARD_PRESETS`.
+            reward_params: reward constants.
+            phase: ``"train"``, ``"val"`` or ``"test"``.
+            case: first case index of the phase (see the class docstring).
+            time_limit: episode length in s.
+            control_timestep: control step in s (0.25 in CrowdNav).
+            scene_params: scene generator geometry and agent attributes.
+            random: seed or RandomState of the task (train-phase stream).
+        """
+        if scene_rule not in scenes.SCENE_RULES:
+            raise ValueError(
+                f"scene_rule must be one of {tuple(scenes.SCENE_RULES)}, got {scene_rule!r}"
+            )
+        if human_num is None and scene_rule != "mixed":
+            raise ValueError(f"human_num=None (sampled crowd sizes) needs scene_rule 'mixed', "
+                             f"got {scene_rule!r}")
+        if human_num is not None and (not isinstance(human_num, (int, np.integer))
+                                      or isinstance(human_num, bool) or human_num < 0):
+            raise ValueError(f"human_num must be a non-negative int or None, got {human_num!r}")
+        default_max = 5 if human_num is None else int(human_num)
+        max_humans = default_max if max_humans is None else max_humans
+        if not isinstance(max_humans, (int, np.integer)) or max_humans < default_max:
+            raise ValueError(
+                f"max_humans must be an int >= the crowd size {default_max}, got {max_humans!r}"
+            )
+        if not isinstance(robot_visible, (bool, np.bool_)):
+            raise ValueError(f"robot_visible must be a bool, got {robot_visible!r}")
+        if dynamics not in arena.DYNAMICS_MODES:
+            raise ValueError(f"dynamics must be one of {arena.DYNAMICS_MODES}, got {dynamics!r}")
+        if reward not in rewards.REWARD_PRESETS:
+            raise ValueError(f"reward must be one of {rewards.REWARD_PRESETS}, got {reward!r}")
+        if phase not in scenes.PHASES:
+            raise ValueError(f"phase must be one of {scenes.PHASES}, got {phase!r}")
+        if case is not None:
+            scenes.case_rng(phase, case)  # validates the range
+        if not (np.isfinite(time_limit) and time_limit > 0):
+            raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+        if not (np.isfinite(control_timestep) and control_timestep > 0):
+            raise ValueError(f"control_timestep must be positive, got {control_timestep!r}")
+        super().__init__(random=random)
+        self.scene_rule = scene_rule
+        self.human_num = None if human_num is None else int(human_num)
+        self.max_humans = int(max_humans)
+        self.robot_visible = bool(robot_visible)
+        self.dynamics = dynamics
+        self.reward_preset = reward
+        self._reward_code = rewards.preset_code(reward)
+        self.reward_params = reward_params
+        self.phase = phase
+        self.time_limit = float(time_limit)
+        self.control_timestep = float(control_timestep)
+        self.scene_params = scene_params
+        self._next_case = case
+        self.case: int | None = None
+        self.scene: scenes.Scene | None = None
+        self.last_step: StepInfo | None = None
+
+    # -- episode set-up -------------------------------------------------------------------
+    def set_next_case(self, case: int) -> None:
+        """Makes the next reset play case `case` of the task's phase."""
+        scenes.case_rng(self.phase, case)  # validates
+        self._next_case = int(case)
+
+    def _take_case(self) -> int:
+        if self._next_case is None:
+            if self.phase == "train":
+                self._next_case = int(self.random.randint(0, scenes.CASE_COUNTS["train"]))
+            else:
+                self._next_case = 0
+        case = self._next_case
+        self._next_case = (case + 1) % scenes.CASE_COUNTS[self.phase]
+        return case
+
+    def initialize_episode(self, physics: Physics) -> None:
+        if physics.num_humans() != self.max_humans:
+            raise ValueError(
+                f"physics has {physics.num_humans()} humans, the task needs {self.max_humans}"
+            )
+        self.case = self._take_case()
+        rng = scenes.case_rng(self.phase, self.case)
+        self.scene = scenes.SCENE_RULES[self.scene_rule](rng, self.human_num, self.scene_params)
+        s, h_max = self.scene, self.max_humans
+        h = s.human_num
+        self.human_mask = np.zeros(h_max, dtype=bool)
+        self.human_mask[:h] = True
+        parked = PARKING_ORIGIN + np.stack([2.0 * np.arange(h_max), np.zeros(h_max)], axis=1)
+        positions = np.concatenate([s.robot_position[None], s.human_positions, parked[h:]])
+        goals = np.concatenate([s.robot_goal[None], s.human_goals, parked[h:]])
+        self._goals = goals
+        self.robot_goal = s.robot_goal.copy()
+        self.human_goals = goals[1:].copy()
+        radii = np.concatenate([[s.robot_radius], s.human_radii,
+                                np.full(h_max - h, self.scene_params.human_radius)])
+        self._radii = radii
+        self._v_prefs = np.concatenate([[s.robot_v_pref], s.human_v_prefs, np.zeros(h_max - h)])
+        self.robot_theta = np.pi / 2  # CrowdNav's holonomic robot keeps its initial heading
+        # radius, gx, gy, v_pref, theta: the robot state's constant part
+        self._robot_constants = np.array(
+            [s.robot_radius, *s.robot_goal, s.robot_v_pref, self.robot_theta]
+        )
+        physics.set_agent_radii(radii)
+        physics.set_goal_markers(goals)
+        physics.set_agent_states(positions, np.zeros_like(positions))
+        physics.set_agent_velocity_commands(np.zeros_like(positions))
+        self.crowd_policy = HumanCrowdPolicy(
+            radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
+            self.control_timestep,
+        )
+        self.human_arrival_times = np.full(h_max, np.nan)
+        self.last_step = None
+        self._human_commands = self.crowd_policy.velocities(positions, np.zeros_like(positions))
+
+    # -- dynamics ---------------------------------------------------------------------------
+    @property
+    def human_commands(self) -> np.ndarray:
+        """(H, 2) the ORCA velocities the humans will be commanded on the next step."""
+        return self._human_commands.copy()
+
+    def robot_action(self, action) -> np.ndarray:
+        """Validates a robot velocity and clips its norm to v_pref.
+
+        Raises:
+            ValueError: if `action` is not two finite numbers.
+        """
+        a = np.array(action, dtype=float)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) (vx, vy in m/s), got {a.shape}")
+        vx, vy = float(a[0]), float(a[1])
+        if not (math.isfinite(vx) and math.isfinite(vy)):
+            raise ValueError(f"action must be finite, got {[vx, vy]}")
+        speed = math.hypot(vx, vy)
+        v_pref = self._v_prefs[0]
+        if speed > v_pref:
+            a *= v_pref / speed
+        return a
+
+    def before_step(self, action, physics: Physics) -> None:
+        commands = np.empty((self.max_humans + 1, 2))
+        commands[0] = self.robot_action(action)
+        commands[1:] = self._human_commands
+        velocity = physics.robot_velocity()
+        self._speed_before = math.hypot(velocity[0], velocity[1])
+        physics.set_agent_velocity_commands(commands)
+        if self.dynamics == "kinematic":
+            physics.set_agent_velocities(commands)
+
+    def after_step(self, physics: Physics) -> None:
+        path = physics.substep_positions()
+        radii = self._radii
+        d_min = path_min_surface_distance(path, radii, self.human_mask)
+        time = physics.time()
+        reached = _arrivals(path[-1], self._goals, radii, self.human_mask,
+                            self.human_arrival_times, time)
+        p = self.reward_params
+        goal, collision, discomfort_term = rewards.step_reward_terms(
+            self._reward_code, d_min, reached, self._speed_before, self.control_timestep,
+            p.success_reward, p.collision_penalty, p.discomfort_dist, p.discomfort_penalty_factor,
+        )
+        discomfort = 0.0 <= d_min < p.discomfort_dist
+        if d_min < 0.0:
+            event = "collision"
+        elif reached:
+            event = "success"
+        elif time >= self.time_limit - 1e-9:
+            event = "timeout"
+        elif discomfort:
+            event = "discomfort"
+        else:
+            event = "none"
+        self.last_step = StepInfo(
+            event=event, reward=goal + collision + discomfort_term,
+            reward_terms={"goal": goal, "collision": collision, "discomfort": discomfort_term},
+            min_distance=d_min, discomfort=discomfort, human_commands=self._human_commands,
+        )
+        self._human_commands = self.crowd_policy.velocities(path[-1], physics.agent_velocities())
+
+    # -- the dm_control interface ------------------------------------------------------------
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        v = float(self.scene_params.robot_v_pref)
+        return specs.BoundedArray((2,), np.float64, -v, v, name="robot_velocity")
+
+    def observation_spec(self, physics: Physics) -> collections.OrderedDict:
+        h = self.max_humans
+        return collections.OrderedDict(
+            robot=specs.Array((len(ROBOT_FIELDS),), np.float64, name="robot"),
+            humans=specs.Array((h, len(HUMAN_FIELDS)), np.float64, name="humans"),
+            human_mask=specs.Array((h,), np.bool_, name="human_mask"),
+            time=specs.Array((1,), np.float64, name="time"),
+        )
+
+    def _states(self, positions, velocities, num_robot_rows: int = 1):
+        """Robot full states (K, 9) and human observable states (H, 5) from (K + H, 2)
+        positions and velocities, the K robot rows first."""
+        robot = np.empty((num_robot_rows, len(ROBOT_FIELDS)))
+        humans = np.empty((self.max_humans, len(HUMAN_FIELDS)))
+        _fill_states(positions, velocities, self._radii, self.human_mask, self._robot_constants,
+                     robot, humans)
+        return robot, humans
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        robot, humans = self._states(physics.agent_positions(), physics.agent_velocities())
+        return collections.OrderedDict(
+            robot=robot[0], humans=humans, human_mask=self.human_mask.copy(),
+            time=np.array([physics.time()]),
+        )
+
+    def get_reward(self, physics: Physics) -> float:
+        return 0.0 if self.last_step is None else self.last_step.reward
+
+    def get_termination(self, physics: Physics):
+        if self.last_step is not None and self.last_step.event in ("collision", "success"):
+            return 0.0
+        return None
+
+    # -- look-ahead -------------------------------------------------------------------------
+    def lookahead(self, physics: Physics, robot_velocities) -> Lookahead:
+        """Predicts one control step for K candidate robot velocities, without stepping physics.
+
+        The humans move at this step's ORCA commands (which do not depend on the robot's
+        candidate: ORCA sees the robot's current velocity), the robot at its candidate (norm
+        clipped to v_pref), both in straight lines over the step: the kinematic model, exact in
+        kinematic mode. Rewards, events and done flags follow the task's rules.
+
+        Args:
+            physics: the task's physics, in the state the next `step` starts from.
+            robot_velocities: (K, 2) candidate robot velocities (m/s).
+
+        Returns:
+            A `Lookahead` of arrays over the K candidates.
+
+        Raises:
+            ValueError: if the candidates are not a finite (K, 2) array.
+        """
+        a = np.array(robot_velocities, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 2:
+            raise ValueError(f"robot_velocities must have shape (K, 2), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("robot_velocities must be finite")
+        speed = np.sqrt(np.einsum("ki,ki->k", a, a))
+        v_pref = self._v_prefs[0]
+        too_fast = speed > v_pref
+        if too_fast.any():
+            a[too_fast] *= (v_pref / speed[too_fast])[:, None]
+        dt = self.control_timestep
+        positions = physics.agent_positions()
+        robot_next = positions[0] + a * dt
+        human_next = positions[1:] + self._human_commands * dt
+        d_min = candidate_min_surface_distances(
+            positions, robot_next, human_next, self._radii, self.human_mask
+        )
+        to_goal = robot_next - self.robot_goal
+        reached = np.sqrt(np.einsum("ki,ki->k", to_goal, to_goal)) < self._radii[0]
+        velocity = physics.robot_velocity()
+        reward = rewards.candidate_rewards(
+            self.reward_preset, d_min, reached, math.hypot(velocity[0], velocity[1]), dt,
+            self.reward_params,
+        )
+        timeout = physics.time() + dt >= self.time_limit - 1e-9
+        collided = d_min < 0.0
+        success = reached & ~collided
+        events = np.full(len(a), EVENTS.index("timeout" if timeout else "none"))
+        events[(events != EVENTS.index("timeout")) & (d_min >= 0.0)
+               & (d_min < self.reward_params.discomfort_dist)] = EVENTS.index("discomfort")
+        events[success] = EVENTS.index("success")
+        events[collided] = EVENTS.index("collision")
+        robot_states, human_states = self._states(
+            np.concatenate([robot_next, human_next]), np.concatenate([a, self._human_commands]),
+            num_robot_rows=len(a),
+        )
+        return Lookahead(
+            human_states=human_states,
+            human_mask=self.human_mask.copy(),
+            robot_states=robot_states,
+            rewards=reward,
+            dones=collided | success | timeout,
+            events=events,
+            min_distances=d_min,
+        )
