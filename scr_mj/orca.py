@@ -23,22 +23,31 @@ agent-agent interactions (no static obstacles). For every agent ``i`` it reprodu
    (e.g. two agents at exactly the same position with exactly the same velocity produce a NaN
    line, which RVO2's comparisons effectively ignore; we reproduce that instead of raising).
 
-Precision: RVO2 computes in float32 (``float`` everywhere, inputs are cast to float32 by the
-bindings); this module computes in float64. For float32-representable inputs the results agree
-to ~1e-5 m/s in generic configurations; they can differ more only in degenerate configurations
-where float32 rounding flips a discrete decision (two neighbours at exactly equal distance, a
-pair exactly touching, a half-plane determinant within rounding of ``RVO_EPSILON``...). For
-exact distance ties between neighbours we break ties by agent index, which is what RVO2 does
-when the scene has at most 10 agents (a single k-d tree leaf visited in insertion order).
+Precision: RVO2 computes in float32 (``float`` everywhere; the bindings cast inputs to float32);
+this module computes in float64 and is otherwise the same algorithm operation by operation (a
+float32 transcription of it reproduces RVO2 bit for bit in the tests). For float32-representable
+inputs the results agree to a few 1e-5 m/s whenever the linear program is feasible. When it is
+infeasible (``linearProgram3``, typical of crowded, overlapping agents), RVO2's float32 result
+can be badly conditioned: the projected lines pass through intersections of nearly parallel ORCA
+lines, far outside the max-speed disc, and ``linearProgram1``'s discriminant
+``(p.d)^2 + r^2 - |p|^2`` then cancels catastrophically (the square root amplifies it further).
+In random crowded scenes about 0.5% of agents differ from RVO2 by more than 1e-4 m/s for that
+reason (up to several m/s; RVO2 then even exceeds ``max_speed``), while our float64 value
+agrees with an extended-precision evaluation of the same algorithm to < 1e-5.
+Exact ties between neighbour distances are broken by agent index, which is what RVO2 does when
+the scene has at most 10 agents (a single k-d tree leaf visited in insertion order); with more
+agents RVO2's tree order (which also depends on the simulator's history) can differ on ties.
 
 "Each agent's own view": RVO2 uses a single radius per agent, both for itself and as seen by
-others. CrowdNav's ORCA policy instead builds one simulator per decision in which the deciding
-agent is added with radius ``r + safety_space`` while the other agents keep their radius.
-``safety_space`` reproduces that: it is added to agent ``i``'s *own* radius only when agent
-``i`` computes its velocity (others still see ``radii[j]``). Likewise ``neighbor_mask[..., i, j]``
-says whether agent ``i`` takes agent ``j`` into account at all (e.g. the robot is invisible to
-humans), which equals running, for agent ``i``, an RVO2 simulation containing only the agents it
-sees. With both options every agent effectively solves its own RVO2 problem, all in one call.
+others. ``safety_space`` adds a margin to agent ``i``'s *own* radius only when agent ``i``
+computes its velocity (others still see ``radii[j]``), so an agent's safety margin is invisible
+to the others. Likewise ``neighbor_mask[..., i, j]`` says whether agent ``i`` takes agent ``j``
+into account at all (e.g. an invisible robot), which equals running, for agent ``i``, an RVO2
+simulation containing only the agents it sees. With both options every agent effectively solves
+its own RVO2 problem, all in one call. Only the combined radius ``r_i + r_j`` enters agent
+``i``'s computation, so a per-agent simulator in which *every* agent is inflated by ``delta``
+(CrowdNav's ORCA policy adds all agents with ``radius + 0.01 + safety_space``) is reproduced
+by ``safety_space[i] = 2 * delta_i`` (tested).
 
 Public entry point: :func:`orca_velocities`. Simulator hot loops that already hold validated,
 C-contiguous float64 arrays can call :func:`_orca_kernel` directly (see its docstring).
@@ -242,7 +251,13 @@ def _orca_kernel(
     - ``lp3_used``: bool ``(B, N)``, set to whether agent's linear program was infeasible and
       ``linearProgram3`` was run (diagnostics).
 
-    ``out`` must not alias ``velocities``.
+    ``out`` must not alias ``velocities``. Typical use, with arrays allocated once::
+
+        out = np.empty((B, N, 2)); lp3 = np.empty((B, N), bool)
+        no_mask = np.zeros((1, 1, 1), bool)
+        # every control step, after filling positions, velocities, ... in place:
+        _orca_kernel(positions, velocities, radii, radii, pref_velocities, max_speeds,
+                     no_mask, False, 0.25, 10.0, 10, 5.0, out, lp3)
     """
     n_scenes = positions.shape[0]
     n_agents = positions.shape[1]
@@ -504,6 +519,7 @@ def _prepare(
     max_nb = int(max_neighbors)
     if max_nb < 0:
         raise ValueError(f"max_neighbors must be >= 0, got {max_neighbors!r}")
+    max_nb = min(max_nb, max(n - 1, 0))  # no effect on the result; keeps it in int64 range
 
     if neighbor_mask is None:
         mask = _NO_MASK

@@ -108,7 +108,7 @@ def reward_terms(preset: str, min_distance: float, reached_goal: bool, robot_spe
         float(dt), params.success_reward, params.collision_penalty, params.discomfort_dist,
         params.discomfort_penalty_factor,
     )
-    return dict(zip(REWARD_TERMS, terms))
+    return dict(zip(REWARD_TERMS, terms, strict=True))
 
 
 def candidate_rewards(preset: str, min_distances, reached_goal, robot_speed: float, dt: float,

@@ -65,6 +65,23 @@ class Scene:
     def human_num(self) -> int:
         return len(self.human_radii)
 
+    @classmethod
+    def make(cls, robot_position, robot_goal, human_positions=(), human_goals=(),
+             human_radius: float = 0.3, human_v_pref: float = 1.0, robot_radius: float = 0.3,
+             robot_v_pref: float = 1.0) -> Scene:
+        """A hand-made scene, e.g. a scripted test situation; all humans alike."""
+        hp = np.asarray(human_positions, dtype=float).reshape(-1, 2)
+        hg = np.asarray(human_goals, dtype=float).reshape(-1, 2)
+        if hp.shape != hg.shape:
+            raise ValueError(f"human_positions {hp.shape} and human_goals {hg.shape} differ")
+        return cls(
+            robot_position=np.asarray(robot_position, dtype=float),
+            robot_goal=np.asarray(robot_goal, dtype=float),
+            robot_radius=float(robot_radius), robot_v_pref=float(robot_v_pref),
+            human_positions=hp, human_goals=hg, human_radii=np.full(len(hp), human_radius),
+            human_v_prefs=np.full(len(hp), human_v_pref),
+        )
+
 
 class _Builder:
     """Places agents one at a time with CrowdNav's rejection rules."""

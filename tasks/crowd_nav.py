@@ -120,16 +120,23 @@ class Physics(mujoco.Physics):
         while mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, f"human_{len(names) - 1}") >= 0:
             names.append(f"human_{len(names) - 1}")
         qpos, qvel, ctrl, geoms, sites = [], [], [], [], []
+
+        def find(kind_of_object, name):
+            index = mj.mj_name2id(model, kind_of_object, name)
+            if index < 0:
+                raise ValueError(f"the model has no element named {name!r}: not a crowd arena")
+            return index
+
         for name in names:
             kind, _, index = name.partition("_")
             suffix = f"_{index}" if index else ""
             for axis in ("x", "y"):
-                jnt = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
+                jnt = find(mj.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
                 qpos.append(model.jnt_qposadr[jnt])
                 qvel.append(model.jnt_dofadr[jnt])
-                ctrl.append(mj.mj_name2id(model, mj.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
-            geoms.append(mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
-            sites.append(mj.mj_name2id(model, mj.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
+                ctrl.append(find(mj.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
+            geoms.append(find(mj.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
+            sites.append(find(mj.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
         return dict(
             names=names, num_agents=len(names), qpos=_as_slice(qpos), qvel=_as_slice(qvel),
             ctrl=_as_slice(ctrl), geoms=np.array(geoms), sites=np.array(sites),
@@ -352,6 +359,7 @@ class CrowdNavTask(base.Task):
         self.control_timestep = float(control_timestep)
         self.scene_params = scene_params
         self._next_case = case
+        self._fixed_scene: scenes.Scene | None = None
         self.case: int | None = None
         self.scene: scenes.Scene | None = None
         self.last_step: StepInfo | None = None
@@ -361,6 +369,19 @@ class CrowdNavTask(base.Task):
         """Makes the next reset play case `case` of the task's phase."""
         scenes.case_rng(self.phase, case)  # validates
         self._next_case = int(case)
+
+    def set_scene(self, scene: scenes.Scene | None) -> None:
+        """Makes every following reset start from `scene` (e.g. a scripted situation) instead
+        of drawing a case; ``None`` goes back to drawing cases.
+
+        Raises:
+            ValueError: if the scene has more humans than the model (`max_humans`).
+        """
+        if scene is not None and scene.human_num > self.max_humans:
+            raise ValueError(
+                f"scene has {scene.human_num} humans, the task's model holds {self.max_humans}"
+            )
+        self._fixed_scene = scene
 
     def _take_case(self) -> int:
         if self._next_case is None:
@@ -377,9 +398,14 @@ class CrowdNavTask(base.Task):
             raise ValueError(
                 f"physics has {physics.num_humans()} humans, the task needs {self.max_humans}"
             )
-        self.case = self._take_case()
-        rng = scenes.case_rng(self.phase, self.case)
-        self.scene = scenes.SCENE_RULES[self.scene_rule](rng, self.human_num, self.scene_params)
+        if self._fixed_scene is not None:
+            self.case = None
+            self.scene = self._fixed_scene
+        else:
+            self.case = self._take_case()
+            rng = scenes.case_rng(self.phase, self.case)
+            self.scene = scenes.SCENE_RULES[self.scene_rule](rng, self.human_num,
+                                                             self.scene_params)
         s, h_max = self.scene, self.max_humans
         h = s.human_num
         self.human_mask = np.zeros(h_max, dtype=bool)

@@ -233,12 +233,15 @@ class _Parity:
         self.n_agents = 0
         self.max_diff = 0.0  # over all agents
         self.max_diff_within_tol = 0.0
+        self.max_diff_feasible = 0.0  # over agents whose LP was feasible (no linearProgram3)
         self.explained = []  # (diff, our error vs extended precision)
 
     def check(self, scene, i, ours, lp3, ref, neighbours, own_radius):
         self.n_agents += 1
         diff = float(np.abs(ours - ref).max())
         self.max_diff = max(self.max_diff, diff)
+        if not lp3:
+            self.max_diff_feasible = max(self.max_diff_feasible, diff)
         if diff <= TOL:
             self.max_diff_within_tol = max(self.max_diff_within_tol, diff)
             return
@@ -255,7 +258,8 @@ class _Parity:
         worst = max((e for _, e in self.explained), default=0.0)
         return (
             f"{self.n_agents} agents: max |ours - RVO2| = {self.max_diff:.3g} overall, "
-            f"{self.max_diff_within_tol:.3g} over agents within tolerance; "
+            f"{self.max_diff_within_tol:.3g} over agents within tolerance, "
+            f"{self.max_diff_feasible:.3g} over agents not using linearProgram3; "
             f"{len(self.explained)} agents beyond {TOL} explained as float32 round-off in "
             f"linearProgram3 (our max error vs extended precision there: {worst:.2g})"
         )
@@ -431,6 +435,25 @@ def test_safety_space_matches_per_agent_rvo_sims():
     # With a safety space of 0 the result is exactly the plain one.
     scene = _random_scene(rng)
     assert np.array_equal(_ours(scene, safety_space=0.0)[0], _ours(scene)[0])
+
+
+def test_uniform_inflation_equals_twice_the_own_safety_space():
+    """CrowdNav's ORCA policy inflates *every* agent of the deciding agent's simulator by
+    delta = 0.01 + safety_space; since only r_i + r_j matters, safety_space = 2 * delta on our
+    side gives the same velocities."""
+    pyrvo = pytest.importorskip("pyrvo")
+    rng = np.random.default_rng(13)
+    parity = _Parity()
+    for s in range(300):
+        scene = _random_scene(rng, 2, 10)
+        delta = 0.01 + float(rng.choice([0.0, 0.1, 0.15]))
+        inflated = dict(scene, rad=_f32(scene["rad"] + delta), name=f"inflate-{s}")
+        sim = _rvo_sim(pyrvo, inflated)  # the same delta for everyone: one sim serves all
+        ours, lp3 = _ours(dict(scene, rad=inflated["rad"] - delta), safety_space=2 * delta)
+        for i in range(len(scene["pos"])):
+            parity.check(inflated, i, ours[i], lp3[i], _rvo_velocity(sim, i),
+                         _rvo_neighbours(sim, i), inflated["rad"][i])  # fmt: skip
+    print(f"\n[orca uniform inflation] {parity.summary()}")
 
 
 def test_neighbor_mask_matches_per_agent_rvo_sims():
