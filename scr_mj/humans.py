@@ -53,6 +53,8 @@ def _crowd_velocities(positions, velocities, goals, radii, max_speeds, neighbor_
 class HumanCrowdPolicy:
     """ORCA velocities of the humans of one scene, robot in row 0 of every array.
 
+    The robot's own row (it sees every human) is solved too, see `robot_velocity`.
+
     Args:
         radii: (1 + H,) true disc radii of robot and humans.
         v_prefs: (1 + H,) preferred speeds (the humans' ORCA max speed).
@@ -72,9 +74,9 @@ class HumanCrowdPolicy:
         np.fill_diagonal(sees, False)
         self.neighbor_mask = sees[None]
         self._radii = (np.asarray(radii, dtype=float) + ORCA_RADIUS_MARGIN)[None].copy()
-        max_speeds = np.asarray(v_prefs, dtype=float).copy()
-        max_speeds[0] = 1.0  # the robot's own ORCA row is computed but never used
-        self._max_speeds = max_speeds[None]
+        # Row 0 is the robot's own ORCA towards its goal: `robot_velocity`, used to run the
+        # humans on after the episode (CrowdNav's human-time continuation moves it by ORCA).
+        self._max_speeds = np.asarray(v_prefs, dtype=float)[None].copy()
         self._goals = np.ascontiguousarray(goals, dtype=float)
         self._time_step = float(time_step)
         self._pref = np.empty((1, n, 2))
@@ -91,3 +93,9 @@ class HumanCrowdPolicy:
             self._time_step, self._pref, self._out, self._lp3, commands,
         )
         return commands
+
+    @property
+    def robot_velocity(self) -> np.ndarray:
+        """(2,) the robot's ORCA velocity towards its goal from the last `velocities` call,
+        seeing every human."""
+        return self._out[0, 0].copy()

@@ -501,6 +501,25 @@ class CrowdNavTask(base.Task):
         )
         self._human_commands = self.crowd_policy.velocities(path[-1], physics.agent_velocities())
 
+    def run_humans_to_goals(self, physics: Physics, max_time: float = 1000.0) -> np.ndarray:
+        """Simulates on after the episode until every human has reached its goal.
+
+        The robot moves by ORCA towards its own goal (so it makes way at its goal rather than
+        blocking it), as CrowdNav's ``get_human_times`` continuation does; humans keep their
+        usual ORCA view. Stops at `max_time` seconds from the episode start.
+
+        Returns:
+            (H,) first-arrival times from the episode start (NaN: not within `max_time`, or
+            not in the scene).
+        """
+        substeps = max(1, round(self.control_timestep / physics.model.opt.timestep))
+        while (np.isnan(self.human_arrival_times[self.human_mask]).any()
+               and physics.time() < max_time - 1e-9):
+            self.before_step(self.crowd_policy.robot_velocity, physics)
+            physics.step(substeps)
+            self.after_step(physics)
+        return self.human_arrival_times.copy()
+
     # -- the dm_control interface ------------------------------------------------------------
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
         v = float(self.scene_params.robot_v_pref)

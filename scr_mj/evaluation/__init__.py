@@ -1,0 +1,7 @@
+"""Evaluation: episode records, the paper's metrics, the episode runner and result tables."""
+
+from scr_mj.evaluation.metrics import FIGURES, summarize
+from scr_mj.evaluation.records import EpisodeRecord
+from scr_mj.evaluation.runner import run_episode, run_episodes
+
+__all__ = ["EpisodeRecord", "FIGURES", "run_episode", "run_episodes", "summarize"]

@@ -1,0 +1,75 @@
+"""Policies that need no training: the ORCA robot and the straight-line robot."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scr_mj import humans
+from scr_mj.orca import orca_velocities
+from scr_mj.policies.base import Policy, register
+
+
+def _goal_velocity(robot: np.ndarray, cap: float) -> np.ndarray:
+    """The vector to the goal, scaled down to norm `cap` when longer."""
+    to_goal = robot[5:7] - robot[0:2]
+    dist = float(np.hypot(to_goal[0], to_goal[1]))
+    return to_goal * (cap / dist) if dist > cap else to_goal
+
+
+@register("orca")
+class OrcaRobot(Policy):
+    """The robot runs ORCA towards its goal, as CrowdNav's ORCA policy does.
+
+    From the robot's own view: itself at its current velocity, max speed v_pref, preferred
+    velocity the vector to its goal capped at 1 m/s; every observed human at its observed
+    velocity. CrowdNav adds every agent of the robot's RVO2 simulation with radius
+    ``r + 0.01 + safety_space``, so each robot-human pair keeps ``2 * (0.01 + safety_space)``
+    on top of the two radii; ORCA parameters 10 m, 10 neighbours, 5 s horizon, 0.25 s step.
+
+    Args:
+        safety_space: extra clearance per agent (m); 0.15 in the paper's ORCA row.
+    """
+
+    name = "orca"
+
+    def __init__(self, safety_space: float = 0.15):
+        if not (np.isfinite(safety_space) and safety_space >= 0):
+            raise ValueError(f"safety_space must be a number >= 0, got {safety_space!r}")
+        self.safety_space = float(safety_space)
+
+    def act(self, observation, env) -> np.ndarray:
+        robot = observation["robot"]
+        visible = observation["humans"][observation["human_mask"]]
+        positions = np.concatenate([robot[None, 0:2], visible[:, 0:2]])
+        velocities = np.concatenate([robot[None, 2:4], visible[:, 2:4]])
+        radii = np.concatenate([[robot[4]], visible[:, 4]]) + humans.ORCA_RADIUS_MARGIN
+        pref = np.zeros_like(positions)
+        pref[0] = _goal_velocity(robot, 1.0)
+        max_speeds = np.ones(len(positions))
+        max_speeds[0] = robot[7]
+        # Only the robot's row is used. Its pair margin 2 * (0.01 + s) is the robot's own
+        # radius r + 0.01 + 2 s against the humans' r + 0.01.
+        safety = np.zeros(len(positions))
+        safety[0] = 2.0 * self.safety_space
+        new = orca_velocities(
+            positions, velocities, radii, pref, max_speeds, time_step=env.control_timestep(),
+            neighbor_dist=humans.NEIGHBOR_DIST, max_neighbors=humans.MAX_NEIGHBORS,
+            time_horizon=humans.TIME_HORIZON, safety_space=safety,
+        )
+        return new[0]
+
+    def config(self) -> dict:
+        return {"name": self.name, "safety_space": self.safety_space}
+
+
+@register("linear")
+class LinearRobot(Policy):
+    """Drives straight at its goal at v_pref, ignoring everyone (a lower bound on time)."""
+
+    name = "linear"
+
+    def act(self, observation, env) -> np.ndarray:
+        robot = observation["robot"]
+        to_goal = robot[5:7] - robot[0:2]
+        dist = float(np.hypot(to_goal[0], to_goal[1]))
+        return to_goal * (robot[7] / dist) if dist > 1e-9 else np.zeros(2)
