@@ -43,6 +43,80 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _task_kwargs(args) -> dict:
+    kwargs = {"phase": args.phase, "dynamics": args.dynamics}
+    if args.robot_visible is not None:
+        kwargs["robot_visible"] = args.robot_visible
+    return kwargs
+
+
+def _policy_from_args(args):
+    """The policy of ``--policy``/``--weights``/``--safety-space``, validated."""
+    from pathlib import Path
+
+    from scr_mj.policies import make_policy
+
+    kwargs = {}
+    if args.safety_space is not None:
+        if args.policy != "orca":
+            raise ValueError(f"--safety-space applies to the orca policy, not {args.policy!r}")
+        kwargs["safety_space"] = args.safety_space
+    if args.weights is not None and not Path(args.weights).is_file():
+        raise ValueError(f"weights file {args.weights!r} does not exist")
+    return make_policy(args.policy, weights=args.weights, **kwargs)
+
+
+def cmd_evaluate(args) -> int:
+    """Evaluates a policy on a task's cases and writes the paper's metrics (JSON, Markdown)."""
+    from scr_mj import atomic, scenes
+    from scr_mj.evaluation import report, run_episodes
+    from scr_mj.tasks import ALL_TASKS
+
+    # Every check before any work starts.
+    if args.task not in ALL_TASKS:
+        raise ValueError(f"unknown task {args.task!r}; available: {', '.join(ALL_TASKS)}")
+    policy = _policy_from_args(args)
+    size = scenes.CASE_COUNTS[args.phase]
+    if args.episodes <= 0:
+        raise ValueError(f"--episodes must be > 0, got {args.episodes}")
+    if not 0 <= args.first_case or args.first_case + args.episodes > size:
+        raise ValueError(f"cases {args.first_case}..{args.first_case + args.episodes - 1} do not "
+                         f"fit in phase {args.phase!r}, which has {size}")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    atomic.check_writable(args.out)
+    if args.markdown:
+        atomic.check_writable(args.markdown)
+    task_kwargs = _task_kwargs(args)
+    cases = range(args.first_case, args.first_case + args.episodes)
+    records = run_episodes(args.task, policy, cases, task_kwargs=task_kwargs,
+                           workers=args.workers, human_time=not args.no_human_time,
+                           progress=not args.quiet)
+    config = {
+        "task": args.task, "task_kwargs": task_kwargs, "cases": [cases.start, cases.stop],
+        "policy": policy.config(), "weights": args.weights,
+        "weights_sha256": report.file_sha256(args.weights) if args.weights else None,
+        "human_time": not args.no_human_time,
+    }
+    result = report.build_result(records, config, time_window=args.success_window)
+    report.write_result(args.out, result)
+    table = report.markdown_tables([result])
+    if args.markdown:
+        atomic.write_text(args.markdown, table)
+    print(table)
+    print(f"wrote {args.out}" + (f" and {args.markdown}" if args.markdown else ""))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    """Prints several result files side by side with the paper's numbers."""
+    from scr_mj.evaluation import report
+
+    results = [report.load_result(path) for path in args.results]
+    print(report.markdown_tables(results))
+    return 0
+
+
 def cmd_tasks(args) -> int:
     """Lists the registered tasks with their tags."""
     from scr_mj.tasks import SUITE
@@ -66,6 +140,34 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--case", type=int, default=0)
     demo.add_argument("--dynamics", default="dynamic", choices=DYNAMICS_MODES)
     demo.set_defaults(func=cmd_demo)
+
+    evaluate = sub.add_parser("evaluate", help=cmd_evaluate.__doc__)
+    evaluate.add_argument("--policy", required=True, help="a registered policy, e.g. orca")
+    evaluate.add_argument("--weights", help="weights file of a learned policy")
+    evaluate.add_argument("--safety-space", type=float, help="orca: clearance per agent (m)")
+    evaluate.add_argument("--task", default="circle_crossing")
+    evaluate.add_argument("--phase", default="test", choices=scenes.PHASES)
+    evaluate.add_argument("--episodes", type=int, default=500)
+    evaluate.add_argument("--first-case", type=int, default=0)
+    evaluate.add_argument("--dynamics", default="dynamic", choices=DYNAMICS_MODES)
+    visibility = evaluate.add_mutually_exclusive_group()
+    visibility.add_argument("--visible", dest="robot_visible", action="store_true",
+                            default=None, help="humans see the robot (the default)")
+    visibility.add_argument("--invisible", dest="robot_visible", action="store_false",
+                            help="humans do not see the robot")
+    evaluate.add_argument("--workers", type=int, default=2)
+    evaluate.add_argument("--out", required=True, help="result JSON (written atomically)")
+    evaluate.add_argument("--markdown", help="also write the tables as Markdown")
+    evaluate.add_argument("--success-window", type=float,
+                          help="count successes only within this time (the paper's 20 s)")
+    evaluate.add_argument("--no-human-time", action="store_true",
+                          help="skip running the humans on after successes")
+    evaluate.add_argument("--quiet", action="store_true", help="no progress bar")
+    evaluate.set_defaults(func=cmd_evaluate)
+
+    compare = sub.add_parser("compare", help=cmd_compare.__doc__)
+    compare.add_argument("results", nargs="+", help="result JSON files of scr-mj evaluate")
+    compare.set_defaults(func=cmd_compare)
 
     tasks = sub.add_parser("tasks", help=cmd_tasks.__doc__)
     tasks.set_defaults(func=cmd_tasks)

@@ -114,6 +114,10 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     """Wilson score interval of a proportion."""
     if n == 0:
         return (math.nan, math.nan)
+    if successes == 0:  # exact bounds at the edges (the formula leaves rounding residue)
+        return (0.0, z * z / (n + z * z))
+    if successes == n:
+        return (n / (n + z * z), 1.0)
     p = successes / n
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom

@@ -1,0 +1,141 @@
+"""Result files of an evaluation (JSON) and the paper-style tables built from them."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+import scr_mj
+from scr_mj import atomic
+from scr_mj.evaluation import metrics, paper
+from scr_mj.evaluation.records import EpisodeRecord
+
+RESULT_FORMAT = 1
+
+
+def file_sha256(path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _clean(value):
+    """JSON-safe: NaN/inf become None, numpy scalars plain numbers."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def per_episode_rows(records: list[EpisodeRecord], time_window=None) -> list[dict]:
+    return [
+        {
+            "case": r.case,
+            "outcome": metrics.outcome(r, time_window),
+            "nav_time": r.nav_time,
+            "return": metrics.discounted_return(r),
+            "separation_distance": metrics.separation_distance(r),
+            "travel_distance": metrics.travel_distance(r),
+            "human_time": metrics.human_time(r),
+            "jerk": metrics.mean_abs_jerk(r),
+            "discomfort_steps": metrics.discomfort_steps(r, 0.2),
+            "steps": r.num_steps,
+        }
+        for r in records
+    ]
+
+
+def build_result(records: list[EpisodeRecord], config: dict, time_window=None) -> dict:
+    """The JSON document of an evaluation: every figure, the episodes, and the configuration."""
+    summary = metrics.summarize(records, time_window=time_window)
+    result = {name: summary[name] for name in metrics.FIGURES}
+    result.update(
+        episodes=len(records),
+        successes=summary["successes"],
+        humans_unfinished=summary["humans_unfinished"],
+        per_episode=per_episode_rows(records, time_window),
+        config={
+            **config,
+            "package_version": scr_mj.__version__,
+            "result_format": RESULT_FORMAT,
+            "success_time_window": time_window,
+            "metric_notes": metrics.__doc__.split("Confidence intervals:")[1].strip(),
+        },
+    )
+    return _clean(result)
+
+
+def write_result(path, result: dict) -> None:
+    atomic.write_text(path, json.dumps(result, indent=1) + "\n")
+
+
+def load_result(path) -> dict:
+    """Reads a result JSON, with a clear error for a missing or malformed file."""
+    path = Path(path)
+    try:
+        result = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"result file {str(path)!r} does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"result file {str(path)!r} is not valid JSON: {error}") from None
+    missing = [k for k in ("success_rate", "config", "episodes") if k not in result]
+    if missing:
+        raise ValueError(f"result file {str(path)!r} lacks {missing}: not an scr-mj result")
+    return result
+
+
+def _fmt(figure: dict | None, digits: int, ci: bool = True) -> str:
+    if not figure or figure.get("mean") is None:
+        return "-"
+    text = f"{figure['mean']:.{digits}f}"
+    lo, hi = figure.get("ci95") or (None, None)
+    if ci and lo is not None and hi is not None:
+        text += f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+    return text
+
+
+_DIGITS = {"success_rate": 3, "collision_rate": 3, "nav_time": 2, "discomfort_freq": 3,
+           "avg_return": 3, "travel_distance": 2, "human_time": 2, "separation_distance": 3,
+           "jerk": 3}
+
+
+def row_label(result: dict) -> str:
+    config = result["config"]
+    task = config.get("task_kwargs", {})
+    visible = "visible" if task.get("robot_visible", True) else "invisible"
+    return f"{config['policy']['name']} ({task.get('dynamics', 'dynamic')}, {visible})"
+
+
+def markdown_tables(results: list[dict], with_paper: bool = True) -> str:
+    """Table 1 and Table 2 of the paper for our results, each figure with its 95% CI, and the
+    paper's row for the same method beside it."""
+    lines = []
+    for title, columns, table in (("Table 1", paper.TABLE1_COLUMNS, paper.TABLE1),
+                                  ("Table 2", paper.TABLE2_COLUMNS, paper.TABLE2)):
+        lines += [f"**{title}**", "", "| method | " + " | ".join(columns.values()) + " |",
+                  "|---|" + "---|" * len(columns)]
+        for result in results:
+            cells = [_fmt(result.get(k), _DIGITS[k]) for k in columns]
+            lines.append(f"| {row_label(result)} | " + " | ".join(cells) + " |")
+            row = paper.PAPER_ROWS.get(result["config"]["policy"]["name"])
+            if with_paper and row in table:
+                cells = [f"{table[row][k]:g}" if k in table[row] else "-"
+                         for k in columns]
+                lines.append(f"| paper: {row} ({paper.PAPER_SETTINGS[row]}) | "
+                             + " | ".join(cells) + " |")
+        lines.append("")
+    episodes = sorted({r["episodes"] for r in results})
+    lines.append(f"Episodes per row: {', '.join(map(str, episodes))}; time limit 25 s "
+                 "(CrowdNav's effective limit was 24 s). Brackets: 95% confidence intervals.")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,150 @@
+"""The evaluation runner, the scripted policies, result files and `scr-mj evaluate`."""
+
+import json
+
+import numpy as np
+import pytest
+
+from scr_mj import scenes
+from scr_mj.cli import main
+from scr_mj.evaluation import metrics, report, run_episode, run_episodes
+from scr_mj.policies import make_policy, policy_names
+from scr_mj.tasks import load
+
+KINEMATIC_TEST = {"phase": "test", "dynamics": "kinematic"}
+
+
+def test_registry_has_the_scripted_policies():
+    assert {"orca", "linear"} <= set(policy_names())
+    with pytest.raises(ValueError, match="sarl_v2"):
+        make_policy("sarl_v2")
+    with pytest.raises(ValueError, match="weights"):
+        make_policy("orca", weights="model.pt")
+    with pytest.raises(ValueError, match="safety_space"):
+        make_policy("orca", safety_space=-1.0)
+
+
+def test_human_time_of_a_scripted_scene_includes_the_continuation():
+    # The robot (invisible, out of the way) finishes at 7.75 s; the human walks 12 m at
+    # min(1, distance left) m/s (CrowdNav's preferred velocity) and comes within its radius
+    # of its goal in the continuation.
+    env = load("circle_crossing", task_kwargs={"human_num": 1, "dynamics": "kinematic",
+                                               "robot_visible": False})
+    env.task.set_scene(scenes.Scene.make((5, -4), (5, 4), [(-6, 2)], [(6, 2)]))
+    record = run_episode(env, make_policy("linear"))
+    assert record.outcome == "success"
+    assert record.nav_time == pytest.approx(7.75)
+    assert record.human_time_continued
+    x, t = -6.0, 0.0
+    while 6.0 - x >= 0.3:
+        x += min(1.0, 6.0 - x) * 0.25
+        t += 0.25
+    assert t == 12.25
+    np.testing.assert_allclose(record.human_arrival_times, [t])
+    assert metrics.human_time(record) == pytest.approx(t)
+
+
+def test_human_time_cap_leaves_stuck_humans_unfinished():
+    # A human 66 m from its goal cannot arrive within a 20 s cap: it is counted unfinished.
+    env = load("circle_crossing", task_kwargs={"human_num": 1, "dynamics": "kinematic",
+                                               "robot_visible": False})
+    env.task.set_scene(scenes.Scene.make((5, -4), (5, 4), [(-6, 2)], [(60, 2)]))
+    record = run_episode(env, make_policy("linear"), human_time_cap=20.0)
+    assert record.outcome == "success"
+    assert np.isnan(record.human_arrival_times[0])
+    assert metrics.humans_unfinished(record) == 1
+
+
+def test_serial_and_parallel_runs_give_identical_results():
+    policy = make_policy("orca")
+    cases = range(0, 8)
+    serial = run_episodes("circle_crossing", policy, cases, task_kwargs={"phase": "test"})
+    parallel = run_episodes("circle_crossing", policy, cases, task_kwargs={"phase": "test"},
+                            workers=2)
+    config = {"task": "circle_crossing", "policy": policy.config()}
+    a = json.dumps(report.build_result(serial, config))
+    b = json.dumps(report.build_result(parallel, config))
+    assert a == b
+    assert [r.case for r in parallel] == list(cases)
+
+
+def test_runner_rejects_bad_input_before_work():
+    policy = make_policy("linear")
+    with pytest.raises(ValueError, match="500"):
+        run_episodes("circle_crossing", policy, [500], task_kwargs={"phase": "test"})
+    with pytest.raises(ValueError, match="workers"):
+        run_episodes("circle_crossing", policy, [0], workers=0)
+    with pytest.raises(ValueError, match="no_such_task"):
+        run_episodes("no_such_task", policy, [0])
+
+
+def test_orca_row_of_the_paper_kinematic():
+    """The paper's ORCA row: CrowdNav's simulator gives 0.99 / .000 / 12.3 s / 0.00 / .284."""
+    records = run_episodes("circle_crossing", make_policy("orca", safety_space=0.15),
+                           range(500), task_kwargs=KINEMATIC_TEST, workers=2)
+    summary = metrics.summarize(records)
+    assert round(summary["success_rate"]["mean"], 2) == 0.99
+    assert summary["collision_rate"]["mean"] == 0.0
+    assert summary["nav_time"]["mean"] == pytest.approx(12.3, abs=0.1)
+    assert round(summary["discomfort_freq"]["mean"], 2) == 0.00
+    assert summary["avg_return"]["mean"] == pytest.approx(0.284, abs=0.003)
+
+
+@pytest.mark.slow
+def test_orca_invisible_matches_crowdnavs_published_row():
+    """CrowdNav's published ORCA row (robot invisible, safety 0): 0.43 / 0.57 / 10.86 s."""
+    records = run_episodes("circle_crossing_invisible", make_policy("orca", safety_space=0.0),
+                           range(500), task_kwargs=KINEMATIC_TEST, workers=2)
+    summary = metrics.summarize(records)
+    assert summary["success_rate"]["mean"] == pytest.approx(0.43, abs=0.03)
+    assert summary["collision_rate"]["mean"] == pytest.approx(0.57, abs=0.03)
+    assert summary["nav_time"]["mean"] == pytest.approx(10.86, abs=0.3)
+
+
+def test_cli_evaluate_writes_json_and_markdown(tmp_path, capsys):
+    out, md = tmp_path / "r.json", tmp_path / "t.md"
+    code = main(["evaluate", "--policy", "orca", "--episodes", "4", "--workers", "1",
+                 "--out", str(out), "--markdown", str(md), "--quiet"])
+    assert code == 0
+    result = json.loads(out.read_text())
+    for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time", "discomfort_freq",
+                "discomfort_freq_0_1", "avg_return", "human_time", "travel_distance",
+                "separation_distance", "jerk"):
+        assert set(result[key]) == {"mean", "ci95"}, key
+    assert result["episodes"] == 4
+    assert [row["case"] for row in result["per_episode"]] == [0, 1, 2, 3]
+    assert {"case", "outcome", "nav_time", "return"} <= set(result["per_episode"][0])
+    config = result["config"]
+    assert config["policy"] == {"name": "orca", "safety_space": 0.15}
+    assert config["task_kwargs"]["phase"] == "test" and config["package_version"]
+    assert "success" in md.read_text() and "human time" in md.read_text()
+    assert set(tmp_path.iterdir()) == {out, md}  # no temporary files left behind
+    # compare reads it back.
+    assert main(["compare", str(out), str(out)]) == 0
+    assert "paper: ORCA" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--policy", "nope"], "nope"),
+        (["--policy", "orca", "--weights", "/no/such/file.pt"], "/no/such/file.pt"),
+        (["--policy", "orca", "--episodes", "0"], "episodes"),
+        (["--policy", "orca", "--episodes", "501"], "500"),
+        (["--policy", "orca", "--task", "corridor"], "corridor"),
+        (["--policy", "linear", "--safety-space", "0.1"], "safety-space"),
+    ],
+)
+def test_cli_evaluate_bad_input_is_reported_before_work(argv, needle, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    code = main(["evaluate", *argv, "--out", str(out), "--quiet"])
+    assert code == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_evaluate_unwritable_output(tmp_path, capsys):
+    code = main(["evaluate", "--policy", "orca", "--out", str(tmp_path / "no" / "r.json")])
+    assert code == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path / "missing.json")]) == 2
