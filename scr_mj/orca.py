@@ -23,20 +23,40 @@ agent-agent interactions (no static obstacles). For every agent ``i`` it reprodu
    (e.g. two agents at exactly the same position with exactly the same velocity produce a NaN
    line, which RVO2's comparisons effectively ignore; we reproduce that instead of raising).
 
-Precision: RVO2 computes in float32 (``float`` everywhere; the bindings cast inputs to float32);
-this module computes in float64 and is otherwise the same algorithm operation by operation (a
-float32 transcription of it reproduces RVO2 bit for bit in the tests). For float32-representable
-inputs the results agree to a few 1e-5 m/s whenever the linear program is feasible. When it is
-infeasible (``linearProgram3``, typical of crowded, overlapping agents), RVO2's float32 result
-can be badly conditioned: the projected lines pass through intersections of nearly parallel ORCA
-lines, far outside the max-speed disc, and ``linearProgram1``'s discriminant
-``(p.d)^2 + r^2 - |p|^2`` then cancels catastrophically (the square root amplifies it further).
-In random crowded scenes about 0.5% of agents differ from RVO2 by more than 1e-4 m/s for that
-reason (up to several m/s; RVO2 then even exceeds ``max_speed``), while our float64 value
-agrees with an extended-precision evaluation of the same algorithm to < 1e-5.
+Precision (the ``precision`` argument): RVO2 computes in float32 (``float`` everywhere; the
+bindings cast the inputs to float32). The same generic numba code is compiled once per dtype
+(see ``F`` in the kernels: every constant is ``F(...)``, every operation stays in ``F``; the
+order and association of the operations follow RVO2's C++ expression by expression, e.g.
+``normalize(v) = v * (1 / abs(v))``, ``det(a, b) = a.x * b.y - a.y * b.x``).
+
+- ``precision="float32"`` casts every input to float32 as the bindings do (``radii +
+  safety_space`` is summed in float64, then cast, which is what a caller passing the inflated
+  radius to RVO2 gets) and then performs exactly RVO2's float32 operations, ``sqrt``, ``fabs``
+  and ``RVO_EPSILON`` included. No FMA contraction on either side (numba does not contract
+  without fastmath; the ``pyrvo`` x86-64 wheel uses plain SSE float ops), so the result is RVO2's
+  bit for bit: 0 difference on every one of ~380,000 agents of random scenes in testing
+  (crowded, unrounded inputs, ``safety_space``, ``neighbor_mask``), including the
+  ill-conditioned ``linearProgram3`` cases below. Use it to reproduce RVO2 (and
+  CrowdNav) exactly. Note that identities that hold in real arithmetic, such as the
+  ``safety_space = 2 * delta`` reformulation below, are then no longer exact: to reproduce an
+  RVO2 simulation in which every radius is inflated, pass the inflated radii themselves.
+- ``precision="float64"`` (default) is the same algorithm in float64. For float32-representable
+  inputs the results agree with RVO2 to a few 1e-5 m/s whenever the linear program is feasible.
+  When it is infeasible (``linearProgram3``, typical of crowded, overlapping agents), RVO2's
+  float32 result can be badly conditioned: the projected lines pass through intersections of
+  nearly parallel ORCA lines, far outside the max-speed disc, and ``linearProgram1``'s
+  discriminant ``(p.d)^2 + r^2 - |p|^2`` then cancels catastrophically (the square root
+  amplifies it further). In random crowded scenes about 0.5% of agents differ from RVO2 by
+  more than 1e-4 m/s for that reason (up to several m/s; RVO2 then even exceeds
+  ``max_speed``), while the float64 value agrees with an extended-precision evaluation of the
+  same algorithm to < 1e-5.
+
+Both return float64 arrays. The float32 mode costs about the same time (a few casts more).
+
 Exact ties between neighbour distances are broken by agent index, which is what RVO2 does when
 the scene has at most 10 agents (a single k-d tree leaf visited in insertion order); with more
 agents RVO2's tree order (which also depends on the simulator's history) can differ on ties.
+(In float32 mode the distances are RVO2's float32 ones, so ties are exactly RVO2's ties.)
 
 "Each agent's own view": RVO2 uses a single radius per agent, both for itself and as seen by
 others. ``safety_space`` adds a margin to agent ``i``'s *own* radius only when agent ``i``
@@ -47,10 +67,12 @@ simulation containing only the agents it sees. With both options every agent eff
 its own RVO2 problem, all in one call. Only the combined radius ``r_i + r_j`` enters agent
 ``i``'s computation, so a per-agent simulator in which *every* agent is inflated by ``delta``
 (CrowdNav's ORCA policy adds all agents with ``radius + 0.01 + safety_space``) is reproduced
-by ``safety_space[i] = 2 * delta_i`` (tested).
+by ``safety_space[i] = 2 * delta_i`` (tested; up to float64 round-off, so not bit-exact in
+float32 mode, see above).
 
 Public entry point: :func:`orca_velocities`. Simulator hot loops that already hold validated,
-C-contiguous float64 arrays can call :func:`_orca_kernel` directly (see its docstring).
+C-contiguous float64 (or float32, for the float32 mode) arrays can call :func:`_orca_kernel`
+directly (see its docstring).
 """
 
 from __future__ import annotations
@@ -67,11 +89,17 @@ RVO_EPSILON = float(np.float32(1e-5))
 
 _EPS = RVO_EPSILON  # module-level float constant: frozen into the compiled kernels
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)  # placeholder mask when neighbor_mask is None
+_PRECISIONS = {"float64": np.float64, "float32": np.float32}  # precision= -> kernel dtype
 
 
 # --------------------------------------------------------------------------------------------
 # Linear programs (numba). A set of lines is stored as four 1-D arrays: direction (dx, dy) and
 # point (px, py); the feasible side of a line is to the left of its direction.
+#
+# Every function computes in the dtype of its float arrays ("F" below: float64 or float32, one
+# compiled specialisation each): all constants are F(...) values and the inputs are F, so no
+# operation is promoted to float64 in the float32 specialisation (checked by the tests on the
+# generated LLVM IR). Operation order and association follow RVO2's C++ expression by expression.
 # --------------------------------------------------------------------------------------------
 
 
@@ -85,41 +113,44 @@ def _lp1(dx, dy, px, py, line_no, radius, opt_x, opt_y, direction_opt):
 
     Returns ``(ok, x, y)``; ``ok`` is False when the constraints are infeasible on that line.
     """
+    F = dx.dtype.type
+    zero = F(0.0)
+    eps = F(_EPS)
     ldx = dx[line_no]
     ldy = dy[line_no]
     lpx = px[line_no]
     lpy = py[line_no]
     dot = lpx * ldx + lpy * ldy
     discriminant = dot * dot + radius * radius - (lpx * lpx + lpy * lpy)
-    if discriminant < 0.0:
+    if discriminant < zero:
         # The max-speed disc fully invalidates this line.
-        return False, 0.0, 0.0
+        return False, zero, zero
 
-    sqrt_disc = math.sqrt(discriminant)
+    sqrt_disc = np.sqrt(discriminant)
     t_left = -dot - sqrt_disc
     t_right = -dot + sqrt_disc
 
     for i in range(line_no):
         denominator = ldx * dy[i] - ldy * dx[i]  # det(dir_lineNo, dir_i)
         numerator = dx[i] * (lpy - py[i]) - dy[i] * (lpx - px[i])  # det(dir_i, p_no - p_i)
-        if abs(denominator) <= _EPS:
+        if abs(denominator) <= eps:
             # (Almost) parallel lines: either line i excludes the whole line, or is redundant.
-            if numerator < 0.0:
-                return False, 0.0, 0.0
+            if numerator < zero:
+                return False, zero, zero
             continue
         t = numerator / denominator
         # The explicit comparisons mirror std::min / std::max (NaN behaviour included).
-        if denominator >= 0.0:
+        if denominator >= zero:
             if t < t_right:  # line i bounds the line on the right
                 t_right = t
         else:
             if t_left < t:  # line i bounds the line on the left
                 t_left = t
         if t_left > t_right:
-            return False, 0.0, 0.0
+            return False, zero, zero
 
     if direction_opt:
-        t = t_right if opt_x * ldx + opt_y * ldy > 0.0 else t_left
+        t = t_right if opt_x * ldx + opt_y * ldy > zero else t_left
     else:
         t = ldx * (opt_x - lpx) + ldy * (opt_y - lpy)
         if t < t_left:
@@ -140,12 +171,15 @@ def _lp2(dx, dy, px, py, n_lines, radius, opt_x, opt_y, direction_opt):
     became infeasible (``x, y`` is then the optimum for the lines before it), or ``n_lines``
     on success.
     """
+    F = dx.dtype.type
+    zero = F(0.0)
     if direction_opt:
         # opt is a unit vector in this case.
         rx = opt_x * radius
         ry = opt_y * radius
     elif opt_x * opt_x + opt_y * opt_y > radius * radius:
-        inv_norm = 1.0 / math.sqrt(opt_x * opt_x + opt_y * opt_y)
+        # normalize(opt) * radius, normalize(v) being v * (1 / abs(v)) in RVO2.
+        inv_norm = F(1.0) / np.sqrt(opt_x * opt_x + opt_y * opt_y)
         rx = opt_x * inv_norm * radius
         ry = opt_y * inv_norm * radius
     else:
@@ -153,7 +187,7 @@ def _lp2(dx, dy, px, py, n_lines, radius, opt_x, opt_y, direction_opt):
         ry = opt_y
 
     for i in range(n_lines):
-        if dx[i] * (py[i] - ry) - dy[i] * (px[i] - rx) > 0.0:
+        if dx[i] * (py[i] - ry) - dy[i] * (px[i] - rx) > zero:
             # The current optimum violates line i.
             ok, nx, ny = _lp1(dx, dy, px, py, i, radius, opt_x, opt_y, direction_opt)
             if not ok:
@@ -173,7 +207,12 @@ def _lp3(dx, dy, px, py, n_lines, begin_line, radius, rx, ry, qdx, qdy, qpx, qpy
     direction-optimising 2-D program on the bisector lines ("projected lines"). ``qdx, qdy,
     qpx, qpy`` are scratch arrays with room for ``n_lines`` lines. Returns ``(x, y)``.
     """
-    distance = 0.0
+    F = dx.dtype.type
+    zero = F(0.0)
+    half = F(0.5)
+    one = F(1.0)
+    eps = F(_EPS)
+    distance = zero
     for i in range(begin_line, n_lines):
         idx = dx[i]
         idy = dy[i]
@@ -184,19 +223,19 @@ def _lp3(dx, dy, px, py, n_lines, begin_line, radius, rx, ry, qdx, qdy, qpx, qpy
             m = 0
             for j in range(i):
                 determinant = idx * dy[j] - idy * dx[j]  # det(dir_i, dir_j)
-                if abs(determinant) <= _EPS:
-                    if idx * dx[j] + idy * dy[j] > 0.0:
+                if abs(determinant) <= eps:
+                    if idx * dx[j] + idy * dy[j] > zero:
                         continue  # parallel, same direction
                     # parallel, opposite directions
-                    qx = 0.5 * (ipx + px[j])
-                    qy = 0.5 * (ipy + py[j])
+                    qx = half * (ipx + px[j])
+                    qy = half * (ipy + py[j])
                 else:
                     s = (dx[j] * (ipy - py[j]) - dy[j] * (ipx - px[j])) / determinant
                     qx = ipx + s * idx
                     qy = ipy + s * idy
                 ux = dx[j] - idx
                 uy = dy[j] - idy
-                inv_norm = 1.0 / math.sqrt(ux * ux + uy * uy)
+                inv_norm = one / np.sqrt(ux * ux + uy * uy)
                 qdx[m] = ux * inv_norm
                 qdy[m] = uy * inv_norm
                 qpx[m] = qx
@@ -240,16 +279,25 @@ def _orca_kernel(
     step with preallocated arrays. All arrays must be C-contiguous (other layouts work but
     trigger a separate compilation) and already validated:
 
-    - ``positions``, ``velocities``, ``pref_velocities``, ``out``: float64 ``(B, N, 2)``
+    - ``positions``, ``velocities``, ``pref_velocities``: ``(B, N, 2)``; ``out``: ``(B, N, 2)``
+      float64 (or float32)
     - ``radii`` (radius seen by others), ``own_radii`` (radius an agent uses for itself, i.e.
       ``radii + safety_space``; pass ``radii`` itself when there is no safety space),
-      ``max_speeds``: float64 ``(B, N)``
+      ``max_speeds``: ``(B, N)``
     - ``neighbor_mask``: bool ``(B, N, N)``, read only if ``use_mask`` is True (otherwise any
       bool 3-D array, e.g. ``np.zeros((1, 1, 1), bool)``)
     - ``time_step`` > 0, ``neighbor_dist`` >= 0, ``time_horizon`` > 0: float;
       ``max_neighbors`` >= 0: int
     - ``lp3_used``: bool ``(B, N)``, set to whether agent's linear program was infeasible and
       ``linearProgram3`` was run (diagnostics).
+
+    **Precision is the dtype of** ``positions``: float64 arrays give the float64 computation
+    (``precision="float64"``), float32 arrays the RVO2-exact float32 one
+    (``precision="float32"``; a separate compiled specialisation). Every other float input
+    (arrays and the three float scalars) is cast to that dtype when read, as RVO2's bindings
+    cast to ``float``; for speed give all float arrays the dtype of ``positions`` (mixed dtypes
+    work but compile yet another specialisation). The results are stored into ``out``
+    (float32 values convert to float64 exactly).
 
     ``out`` must not alias ``velocities``. Typical use, with arrays allocated once::
 
@@ -259,6 +307,11 @@ def _orca_kernel(
         _orca_kernel(positions, velocities, radii, radii, pref_velocities, max_speeds,
                      no_mask, False, 0.25, 10.0, 10, 5.0, out, lp3)
     """
+    F = positions.dtype.type
+    zero = F(0.0)
+    half = F(0.5)
+    one = F(1.0)
+
     n_scenes = positions.shape[0]
     n_agents = positions.shape[1]
     k_max = min(max_neighbors, n_agents - 1)
@@ -266,28 +319,30 @@ def _orca_kernel(
         k_max = 0
     cap = max(k_max, 1)
 
+    dtype = positions.dtype
     nb_idx = np.empty(cap, dtype=np.int64)
-    nb_dist = np.empty(cap, dtype=np.float64)
-    ldx = np.empty(cap, dtype=np.float64)
-    ldy = np.empty(cap, dtype=np.float64)
-    lpx = np.empty(cap, dtype=np.float64)
-    lpy = np.empty(cap, dtype=np.float64)
-    qdx = np.empty(cap, dtype=np.float64)
-    qdy = np.empty(cap, dtype=np.float64)
-    qpx = np.empty(cap, dtype=np.float64)
-    qpy = np.empty(cap, dtype=np.float64)
+    nb_dist = np.empty(cap, dtype=dtype)
+    ldx = np.empty(cap, dtype=dtype)
+    ldy = np.empty(cap, dtype=dtype)
+    lpx = np.empty(cap, dtype=dtype)
+    lpy = np.empty(cap, dtype=dtype)
+    qdx = np.empty(cap, dtype=dtype)
+    qdy = np.empty(cap, dtype=dtype)
+    qpx = np.empty(cap, dtype=dtype)
+    qpy = np.empty(cap, dtype=dtype)
 
-    inv_time_horizon = 1.0 / time_horizon
-    inv_time_step = 1.0 / time_step
-    range_sq0 = neighbor_dist * neighbor_dist
+    inv_time_horizon = one / F(time_horizon)
+    inv_time_step = one / F(time_step)
+    nd = F(neighbor_dist)
+    range_sq0 = nd * nd
 
     for b in range(n_scenes):
         for i in range(n_agents):
             pix = positions[b, i, 0]
             piy = positions[b, i, 1]
-            vix = velocities[b, i, 0]
-            viy = velocities[b, i, 1]
-            r_own = own_radii[b, i]
+            vix = F(velocities[b, i, 0])
+            viy = F(velocities[b, i, 1])
+            r_own = F(own_radii[b, i])
 
             # ---- neighbours: shrinking-range insertion sort, as Agent::insertAgentNeighbor.
             n_nb = 0
@@ -319,10 +374,10 @@ def _orca_kernel(
                 j = nb_idx[k]
                 rpx = positions[b, j, 0] - pix
                 rpy = positions[b, j, 1] - piy
-                rvx = vix - velocities[b, j, 0]
-                rvy = viy - velocities[b, j, 1]
+                rvx = vix - F(velocities[b, j, 0])
+                rvy = viy - F(velocities[b, j, 1])
                 dist_sq = rpx * rpx + rpy * rpy
-                comb_r = r_own + radii[b, j]
+                comb_r = r_own + F(radii[b, j])
                 comb_r_sq = comb_r * comb_r
 
                 if dist_sq > comb_r_sq:
@@ -331,10 +386,10 @@ def _orca_kernel(
                     wy = rvy - inv_time_horizon * rpy
                     w_len_sq = wx * wx + wy * wy
                     dot = wx * rpx + wy * rpy
-                    if dot < 0.0 and dot * dot > comb_r_sq * w_len_sq:
+                    if dot < zero and dot * dot > comb_r_sq * w_len_sq:
                         # Project on the cut-off circle.
-                        w_len = math.sqrt(w_len_sq)
-                        inv_w = 1.0 / w_len
+                        w_len = np.sqrt(w_len_sq)
+                        inv_w = one / w_len
                         uwx = wx * inv_w
                         uwy = wy * inv_w
                         dirx = uwy
@@ -344,9 +399,9 @@ def _orca_kernel(
                         uy = scale * uwy
                     else:
                         # Project on the legs.
-                        leg = math.sqrt(dist_sq - comb_r_sq)
-                        inv_d = 1.0 / dist_sq
-                        if rpx * wy - rpy * wx > 0.0:
+                        leg = np.sqrt(dist_sq - comb_r_sq)
+                        inv_d = one / dist_sq
+                        if rpx * wy - rpy * wx > zero:
                             # left leg
                             dirx = (rpx * leg - rpy * comb_r) * inv_d
                             diry = (rpx * comb_r + rpy * leg) * inv_d
@@ -361,8 +416,8 @@ def _orca_kernel(
                     # Collision: project on the cut-off circle of time time_step.
                     wx = rvx - inv_time_step * rpx
                     wy = rvy - inv_time_step * rpy
-                    w_len = math.sqrt(wx * wx + wy * wy)
-                    inv_w = 1.0 / w_len
+                    w_len = np.sqrt(wx * wx + wy * wy)
+                    inv_w = one / w_len
                     uwx = wx * inv_w
                     uwy = wy * inv_w
                     dirx = uwy
@@ -373,14 +428,14 @@ def _orca_kernel(
 
                 ldx[k] = dirx
                 ldy[k] = diry
-                lpx[k] = vix + 0.5 * ux
-                lpy[k] = viy + 0.5 * uy
+                lpx[k] = vix + half * ux
+                lpy[k] = viy + half * uy
 
             # ---- linear programs.
-            max_speed = max_speeds[b, i]
+            max_speed = F(max_speeds[b, i])
             fail, rx, ry = _lp2(
                 ldx, ldy, lpx, lpy, n_nb, max_speed,
-                pref_velocities[b, i, 0], pref_velocities[b, i, 1], False,
+                F(pref_velocities[b, i, 0]), F(pref_velocities[b, i, 1]), False,
             )  # fmt: skip
             infeasible = fail < n_nb
             if infeasible:
@@ -468,15 +523,52 @@ def _raise_bad_values(arrays, own_radii):
     raise AssertionError("unreachable: _values_ok reported a bad value")  # pragma: no cover
 
 
+def _check_precision(precision):
+    if not (isinstance(precision, str) and precision in _PRECISIONS):
+        raise ValueError(f"precision must be 'float64' or 'float32', got {precision!r}")
+    return _PRECISIONS[precision]
+
+
+def _to_float32(pos3, vel3, pref3, rad2, own2, vmax2, dt, th):
+    """Cast the validated float64 kernel inputs to float32, as RVO2's bindings cast them to
+    ``float``. Raises a ValueError naming the first value that overflows float32 (or a time
+    step / horizon that does not stay positive and finite)."""
+    named = [("positions", pos3), ("velocities", vel3), ("pref_velocities", pref3),
+             ("radii", rad2), ("max_speeds", vmax2)]  # fmt: skip
+    if own2 is not rad2:
+        named.append(("radii + safety_space", own2))
+    with np.errstate(over="ignore"):  # overflow is reported below, naming the value
+        cast = [arr.astype(np.float32) for _, arr in named]
+    own32 = cast[5] if own2 is not rad2 else cast[3]
+    if not _values_ok(cast[0], cast[1], cast[2], cast[3], own32, cast[4]):
+        for (name, arr), arr32 in zip(named, cast, strict=True):
+            bad = np.argwhere(~np.isfinite(arr32))
+            if len(bad):
+                idx = tuple(int(k) for k in bad[0])
+                raise ValueError(
+                    f"{name} contains a value {float(arr[idx])!r} at index {idx} (of the "
+                    f"flattened batch) that overflows float32 (precision='float32')"
+                )
+    for name, value in (("time_step", dt), ("time_horizon", th)):
+        with np.errstate(over="ignore"):
+            v32 = np.float32(value)
+        if not (np.isfinite(v32) and v32 > 0.0):
+            raise ValueError(f"{name} = {value!r} is not a positive finite float32 value "
+                             f"(precision='float32')")  # fmt: skip
+    return cast[0], cast[1], cast[2], cast[3], own32, cast[4]
+
+
 def _prepare(
     positions, velocities, radii, pref_velocities, max_speeds, time_step, neighbor_dist,
-    max_neighbors, time_horizon, neighbor_mask, safety_space,
+    max_neighbors, time_horizon, neighbor_mask, safety_space, precision="float64",
 ):  # fmt: skip
     """Validate and convert the inputs of :func:`orca_velocities`.
 
     Returns ``(batch_shape, args)`` where ``args`` are the leading arguments of
-    :func:`_orca_kernel` (everything except ``out`` and ``lp3_used``).
+    :func:`_orca_kernel` (everything except ``out`` and ``lp3_used``): float64 arrays, or
+    float32 arrays (cast from the float64 ones) for ``precision="float32"``.
     """
+    dtype = _check_precision(precision)
     pos = _as_float_array("positions", positions)
     if pos.ndim < 2 or pos.shape[-1] != 2:
         raise ValueError(f"positions must have shape (..., N, 2), got {pos.shape}")
@@ -554,6 +646,10 @@ def _prepare(
             ],
             own_radii=own2,
         )
+    if dtype == np.float32:
+        pos3, vel3, pref3, rad2, own2, vmax2 = _to_float32(
+            pos3, vel3, pref3, rad2, own2, vmax2, dt, th
+        )
     args = (pos3, vel3, rad2, own2, pref3, vmax2, mask, use_mask, dt, nd, max_nb, th)
     return batch_shape, args
 
@@ -571,6 +667,7 @@ def orca_velocities(
     time_horizon=5.0,
     neighbor_mask=None,
     safety_space=None,
+    precision="float64",
 ) -> np.ndarray:
     """New ORCA velocities for every agent, as RVO2's ``RVOSimulator::doStep()`` sets them.
 
@@ -597,18 +694,24 @@ def orca_velocities(
         safety_space: optional scalar or ``(..., N)`` added to agent ``i``'s own radius only
             when agent ``i`` computes its velocity (others still see ``radii[i]``);
             ``radii + safety_space`` must be >= 0.
+        precision: ``"float64"`` (default) computes in float64; ``"float32"`` casts every
+            input to float32 (``radii + safety_space`` is summed in float64 first) and
+            performs every operation in float32 exactly as RVO2's C++ does, reproducing its
+            result bit for bit (see "Precision" in the module docstring).
 
     Returns:
-        float64 array ``(..., N, 2)`` of new velocities.
+        float64 array ``(..., N, 2)`` of new velocities (in float32 mode, the float32 values
+        converted exactly).
 
     Raises:
         ValueError: on bad shapes, non-finite values, negative radii / max speeds / own radii,
-            ``time_step <= 0``, ``time_horizon <= 0``, ``neighbor_dist < 0`` or
-            ``max_neighbors < 0``; the message names the argument.
+            ``time_step <= 0``, ``time_horizon <= 0``, ``neighbor_dist < 0``,
+            ``max_neighbors < 0``, an unknown ``precision``, or (float32 mode) values that
+            overflow float32; the message names the argument.
     """
     batch_shape, args = _prepare(
         positions, velocities, radii, pref_velocities, max_speeds, time_step, neighbor_dist,
-        max_neighbors, time_horizon, neighbor_mask, safety_space,
+        max_neighbors, time_horizon, neighbor_mask, safety_space, precision,
     )  # fmt: skip
     pos3 = args[0]
     out = np.empty(pos3.shape, dtype=np.float64)
@@ -626,6 +729,7 @@ def _orca_velocities_debug(positions, velocities, radii, pref_velocities, max_sp
         positions, velocities, radii, pref_velocities, max_speeds, kw.pop("time_step"),
         kw.pop("neighbor_dist"), kw.pop("max_neighbors"), kw.pop("time_horizon"),
         kw.pop("neighbor_mask", None), kw.pop("safety_space", None),
+        kw.pop("precision", "float64"),
     )  # fmt: skip
     if kw:
         raise TypeError(f"unexpected keyword arguments: {sorted(kw)}")

@@ -2,8 +2,14 @@
 
 How parity is judged
 --------------------
-RVO2 computes in float32, :func:`scr_mj.orca.orca_velocities` in float64. Every agent must match
-RVO2 to ``TOL = 1e-4`` m/s, with one documented exception that the tests *prove* case by case:
+``precision="float32"`` performs RVO2's float32 operations one by one, so there every agent
+must match RVO2 to ``TOL = 1e-4`` m/s with no exception at all, and the maximum difference over
+all agents of a test must stay below ``EXACT_TOL = 1e-6`` (it is 0.0: bit-identical with the
+installed x86-64 SSE, non-FMA, RVO2 build). Every parity test below checks both modes on the
+same RVO2 simulations (see ``_Exact32``).
+
+The default ``precision="float64"`` computes in float64. Every agent must match RVO2 to
+``TOL = 1e-4`` m/s, with one documented exception that the tests *prove* case by case:
 
 In ``linearProgram3`` (the infeasible case) the "projected lines" pass through intersection
 points of pairs of ORCA lines. When two lines are far from perpendicular, that point lies far
@@ -42,6 +48,7 @@ except ImportError:  # pragma: no cover - running from a checkout without instal
 from scr_mj.orca import RVO_EPSILON, _orca_velocities_debug, orca_velocities
 
 TOL = 1e-4  # m/s, parity tolerance per velocity component
+EXACT_TOL = 1e-6  # m/s, bound on the max difference over all agents in float32 mode (0 seen)
 N_RANDOM_SCENES = 3000
 
 
@@ -265,23 +272,26 @@ class _Parity:
         )
 
 
-def _random_scene(rng, n_min=2, n_max=30):
-    """A random scene with float32-representable values (see module docstring)."""
+def _random_scene(rng, n_min=2, n_max=30, round32=True):
+    """A random scene with float32-representable values (see module docstring), or with raw
+    float64 values if not ``round32`` (RVO2's bindings and our float32 mode then both round
+    them to float32, so they must still agree exactly)."""
+    r32 = _f32 if round32 else np.asarray
     n = int(rng.integers(n_min, n_max + 1))
     crowded = rng.random() < 0.25  # overlapping agents: colliding branch, often infeasible
     side = np.sqrt(n) * rng.uniform(0.35, 0.7) if crowded else rng.uniform(2.0, 8.0)
     moving = rng.random((n, 1)) > 0.2  # some agents at rest
     wants = rng.random((n, 1)) > 0.1  # some agents with zero preferred velocity
     return {
-        "pos": _f32(rng.uniform(-side / 2, side / 2, (n, 2))),
-        "vel": _f32(rng.normal(0.0, 1.0, (n, 2)) * rng.uniform(0.0, 1.5) * moving),
-        "pref": _f32(rng.normal(0.0, 1.0, (n, 2)) * rng.uniform(0.0, 1.5, (n, 1)) * wants),
-        "rad": _f32(0.3 + rng.uniform(-0.05, 0.05, n)),
-        "vmax": _f32(rng.uniform(0.1, 2.0, n)),
+        "pos": r32(rng.uniform(-side / 2, side / 2, (n, 2))),
+        "vel": r32(rng.normal(0.0, 1.0, (n, 2)) * rng.uniform(0.0, 1.5) * moving),
+        "pref": r32(rng.normal(0.0, 1.0, (n, 2)) * rng.uniform(0.0, 1.5, (n, 1)) * wants),
+        "rad": r32(0.3 + rng.uniform(-0.05, 0.05, n)),
+        "vmax": r32(rng.uniform(0.1, 2.0, n)),
         "dt": float(rng.choice([0.05, 0.1, 0.25])),
-        "nd": float(_f32(rng.choice([0.5, 1.0, 2.0, 5.0, 10.0]))),  # 0.5: few/no neighbours
+        "nd": float(r32(rng.choice([0.5, 1.0, 2.0, 5.0, 10.0]))),  # 0.5: few/no neighbours
         "mn": int(rng.choice([1, 2, 3, 10])),
-        "th": float(_f32(rng.choice([1.5, 2.0, 5.0, 10.0]))),
+        "th": float(r32(rng.choice([1.5, 2.0, 5.0, 10.0]))),
     }
 
 
@@ -291,6 +301,40 @@ def _ours(scene, **kwargs):
         time_step=scene["dt"], neighbor_dist=scene["nd"], max_neighbors=scene["mn"],
         time_horizon=scene["th"], **kwargs,
     )  # fmt: skip
+
+
+def _ours32(scene, **kwargs):
+    return _ours(scene, precision="float32", **kwargs)
+
+
+class _Exact32:
+    """Parity of ``precision="float32"``: every agent within TOL of RVO2, no exceptions; the
+    maximum difference is tracked (and bounded by EXACT_TOL in :meth:`finish`)."""
+
+    def __init__(self):
+        self.n_agents = 0
+        self.n_identical = 0
+        self.n_lp3 = 0
+        self.max_diff = 0.0
+
+    def check(self, scene, i, ours32, lp3, ref):
+        diff = float(np.abs(ours32 - ref).max())
+        self.n_agents += 1
+        self.n_identical += diff == 0.0
+        self.n_lp3 += bool(lp3)
+        self.max_diff = max(self.max_diff, diff)
+        assert diff <= TOL, (
+            f"float32 mode: difference {diff:.3g} > {TOL} (linearProgram3: {bool(lp3)}), "
+            f"agent {i} of scene {scene.get('name', '?')}: ours {ours32}, RVO2 {ref}"
+        )
+
+    def finish(self, label):
+        print(
+            f"\n[orca {label}, float32 mode] {self.n_agents} agents ({self.n_lp3} through "
+            f"linearProgram3): max |ours - RVO2| = {self.max_diff:.3g}, "
+            f"{self.n_identical} bit-identical"
+        )
+        assert self.max_diff <= EXACT_TOL, self.max_diff
 
 
 # ---------------------------------------------------------------------------------------------
@@ -332,22 +376,59 @@ def test_parity_random_scenes():
     pyrvo = pytest.importorskip("pyrvo")
     rng = np.random.default_rng(20240607)
     parity = _Parity()
+    exact = _Exact32()
     n_lp3 = n_alone = 0
     for s in range(N_RANDOM_SCENES):
         scene = _random_scene(rng)
         scene["name"] = s
         sim = _rvo_sim(pyrvo, scene)
         ours, lp3 = _ours(scene)
+        ours32, lp3_32 = _ours32(scene)
         n_lp3 += int(lp3.sum())
         for i in range(len(scene["pos"])):
             nbrs = _rvo_neighbours(sim, i)
             n_alone += not nbrs
-            parity.check(scene, i, ours[i], lp3[i], _rvo_velocity(sim, i), nbrs, scene["rad"][i])
+            ref = _rvo_velocity(sim, i)
+            parity.check(scene, i, ours[i], lp3[i], ref, nbrs, scene["rad"][i])
+            exact.check(scene, i, ours32[i], lp3_32[i], ref)
     print(f"\n[orca parity] {N_RANDOM_SCENES} scenes, {parity.summary()}")
     print(f"[orca parity] {n_lp3} agents used linearProgram3, {n_alone} had no neighbour")
+    exact.finish(f"parity, {N_RANDOM_SCENES} scenes")
     assert n_lp3 > 100 and n_alone > 100  # the scene mix exercises those branches
     assert parity.max_diff_within_tol <= TOL
     assert len(parity.explained) <= 0.01 * parity.n_agents  # observed ~0.5%
+
+
+def test_float32_mode_parity_unrounded_and_crowded_scenes():
+    """float32 mode with inputs that are *not* float32-representable (ours and RVO2's bindings
+    must round them identically; also arbitrary time step, horizon and neighbour distance), and
+    with crowded, overlapping scenes where most agents go through linearProgram3 (the case in
+    which the float64 mode differs from RVO2)."""
+    pyrvo = pytest.importorskip("pyrvo")
+    rng = np.random.default_rng(424242)
+    exact = _Exact32()
+    n_lp3_64_beyond_tol = 0  # agents where float64 mode differs by more than TOL (for the record)
+    for s in range(800):
+        scene = _random_scene(rng, 2, 24, round32=s % 2 == 0)
+        scene["name"] = f"unrounded/crowded-{s}"
+        if s % 2:
+            scene["dt"] = float(rng.uniform(0.01, 0.5))
+            scene["nd"] = float(rng.uniform(0.3, 12.0))
+            scene["th"] = float(rng.uniform(0.2, 10.0))
+        else:  # crowded: overlapping agents, most of them infeasible
+            n = len(scene["pos"])
+            scene["pos"] = _f32(rng.uniform(-1.0, 1.0, (n, 2)) * np.sqrt(n) * 0.3)
+            scene["vmax"] = _f32(rng.uniform(0.05, 1.0, n))
+        sim = _rvo_sim(pyrvo, scene)
+        ours32, lp3 = _ours32(scene)
+        ours64, _ = _ours(scene)
+        for i in range(len(scene["pos"])):
+            ref = _rvo_velocity(sim, i)
+            exact.check(scene, i, ours32[i], lp3[i], ref)
+            n_lp3_64_beyond_tol += float(np.abs(ours64[i] - ref).max()) > TOL
+    exact.finish("unrounded/crowded scenes")
+    print(f"[orca unrounded/crowded] float64 mode: {n_lp3_64_beyond_tol} agents beyond {TOL}")
+    assert exact.n_lp3 > 0.3 * exact.n_agents
 
 
 def test_linear_program3_packed_configurations():
@@ -372,6 +453,7 @@ def test_linear_program3_packed_configurations():
         sim = _rvo_sim(pyrvo, scene)
         ref = np.array([_rvo_velocity(sim, i) for i in range(len(scene["pos"]))])
         np.testing.assert_allclose(ours, ref, rtol=0, atol=TOL)
+        assert np.array_equal(_ours32(scene)[0], ref)  # float32 mode: bit-identical
 
 
 def test_exact_distance_ties_small_scene():
@@ -389,6 +471,7 @@ def test_exact_distance_ties_small_scene():
         sim = _rvo_sim(pyrvo, scene)
         ref = np.array([_rvo_velocity(sim, i) for i in range(5)])
         np.testing.assert_allclose(ours, ref, rtol=0, atol=TOL)
+        assert np.array_equal(_ours32(scene)[0], ref)
         results.append(ours[0])
     assert not np.allclose(results[0], results[1])  # the tie-breaking actually matters
 
@@ -408,6 +491,7 @@ def test_coincident_agents_with_equal_velocities():
     ref = np.array([_rvo_velocity(sim, i) for i in range(3)])
     assert np.isfinite(ours).all()
     np.testing.assert_allclose(ours, ref, rtol=0, atol=TOL)
+    assert np.array_equal(_ours32(scene)[0], ref)
 
 
 def test_safety_space_matches_per_agent_rvo_sims():
@@ -415,6 +499,7 @@ def test_safety_space_matches_per_agent_rvo_sims():
     pyrvo = pytest.importorskip("pyrvo")
     rng = np.random.default_rng(7)
     parity = _Parity()
+    exact = _Exact32()
     for s in range(200):
         scene = _random_scene(rng, 2, 10)
         scene["name"] = f"safety-{s}"
@@ -427,11 +512,14 @@ def test_safety_space_matches_per_agent_rvo_sims():
             safety = float(rng.choice([0.0625, 0.125]))  # scalar; the sum is float32-exact
             own = scene["rad"] + safety
         ours, lp3 = _ours(scene, safety_space=safety)
+        ours32, lp3_32 = _ours32(scene, safety_space=safety)
         for i in range(n):
             sim = _rvo_sim(pyrvo, scene, own_index=i, own_radius=float(own[i]))
-            parity.check(scene, i, ours[i], lp3[i], _rvo_velocity(sim, i),
-                         _rvo_neighbours(sim, i), own[i])  # fmt: skip
+            ref = _rvo_velocity(sim, i)
+            parity.check(scene, i, ours[i], lp3[i], ref, _rvo_neighbours(sim, i), own[i])
+            exact.check(scene, i, ours32[i], lp3_32[i], ref)
     print(f"\n[orca safety_space] {parity.summary()}")
+    exact.finish("safety_space")
     # With a safety space of 0 the result is exactly the plain one.
     scene = _random_scene(rng)
     assert np.array_equal(_ours(scene, safety_space=0.0)[0], _ours(scene)[0])
@@ -440,20 +528,31 @@ def test_safety_space_matches_per_agent_rvo_sims():
 def test_uniform_inflation_equals_twice_the_own_safety_space():
     """CrowdNav's ORCA policy inflates *every* agent of the deciding agent's simulator by
     delta = 0.01 + safety_space; since only r_i + r_j matters, safety_space = 2 * delta on our
-    side gives the same velocities."""
+    side gives the same velocities.
+
+    That identity holds in real arithmetic, so in float32 mode it is *not* bit-exact:
+    ``f32(r_i + 2 delta) + f32(r_j)`` differs from RVO2's ``f32(r_i + delta) + f32(r_j + delta)``
+    by an ulp, which linearProgram3 can amplify beyond TOL (seen: ~5e-4 m/s on 4% of agents).
+    To reproduce such a simulation exactly, float32 mode must be given the inflated radii
+    themselves (checked here: no exception)."""
     pyrvo = pytest.importorskip("pyrvo")
     rng = np.random.default_rng(13)
     parity = _Parity()
+    exact = _Exact32()
     for s in range(300):
         scene = _random_scene(rng, 2, 10)
         delta = 0.01 + float(rng.choice([0.0, 0.1, 0.15]))
         inflated = dict(scene, rad=_f32(scene["rad"] + delta), name=f"inflate-{s}")
         sim = _rvo_sim(pyrvo, inflated)  # the same delta for everyone: one sim serves all
         ours, lp3 = _ours(dict(scene, rad=inflated["rad"] - delta), safety_space=2 * delta)
+        ours32, lp3_32 = _ours32(dict(scene, rad=scene["rad"] + delta))  # cast like RVO2's
         for i in range(len(scene["pos"])):
-            parity.check(inflated, i, ours[i], lp3[i], _rvo_velocity(sim, i),
-                         _rvo_neighbours(sim, i), inflated["rad"][i])  # fmt: skip
+            ref = _rvo_velocity(sim, i)
+            parity.check(inflated, i, ours[i], lp3[i], ref, _rvo_neighbours(sim, i),
+                         inflated["rad"][i])  # fmt: skip
+            exact.check(inflated, i, ours32[i], lp3_32[i], ref)
     print(f"\n[orca uniform inflation] {parity.summary()}")
+    exact.finish("uniform inflation (inflated radii)")
 
 
 def test_neighbor_mask_matches_per_agent_rvo_sims():
@@ -461,6 +560,7 @@ def test_neighbor_mask_matches_per_agent_rvo_sims():
     pyrvo = pytest.importorskip("pyrvo")
     rng = np.random.default_rng(11)
     parity = _Parity()
+    exact = _Exact32()
     for s in range(200):
         scene = _random_scene(rng, 2, 14)
         scene["name"] = f"mask-{s}"
@@ -468,13 +568,17 @@ def test_neighbor_mask_matches_per_agent_rvo_sims():
         mask = rng.random((n, n)) < 0.6
         mask[np.arange(n), np.arange(n)] = rng.random(n) < 0.5  # the diagonal is ignored
         ours, lp3 = _ours(scene, neighbor_mask=mask)
+        ours32, lp3_32 = _ours32(scene, neighbor_mask=mask)
         for i in range(n):
             agents = [j for j in range(n) if j == i or mask[i, j]]
             sim = _rvo_sim(pyrvo, scene, agents=agents)
             k = agents.index(i)
-            parity.check(scene, i, ours[i], lp3[i], _rvo_velocity(sim, k),
-                         _rvo_neighbours(sim, k, agents), scene["rad"][i])  # fmt: skip
+            ref = _rvo_velocity(sim, k)
+            parity.check(scene, i, ours[i], lp3[i], ref, _rvo_neighbours(sim, k, agents),
+                         scene["rad"][i])  # fmt: skip
+            exact.check(scene, i, ours32[i], lp3_32[i], ref)
     print(f"\n[orca neighbor_mask] {parity.summary()}")
+    exact.finish("neighbor_mask")
     scene = _random_scene(rng)
     n = len(scene["pos"])
     assert np.array_equal(_ours(scene, neighbor_mask=np.ones((n, n), bool))[0], _ours(scene)[0])
@@ -496,14 +600,16 @@ def _random_batch(rng, batch_shape, n):
     )
 
 
+@pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("batch_shape", [(7,), (2, 3)])
-def test_batched_equals_per_scene_bit_for_bit(batch_shape):
+def test_batched_equals_per_scene_bit_for_bit(batch_shape, precision):
     rng = np.random.default_rng(3)
     n = 9
     arrays = _random_batch(rng, batch_shape, n)
     mask = rng.random(batch_shape + (n, n)) < 0.7
     safety = rng.uniform(0.0, 0.1, batch_shape + (n,))
-    kw = dict(time_step=0.25, neighbor_dist=3.0, max_neighbors=4, time_horizon=4.0)
+    kw = dict(time_step=0.25, neighbor_dist=3.0, max_neighbors=4, time_horizon=4.0,
+              precision=precision)  # fmt: skip
     for extra in ({}, {"neighbor_mask": mask, "safety_space": safety}):
         batched = orca_velocities(**arrays, **kw, **extra)
         assert batched.shape == batch_shape + (n, 2) and batched.dtype == np.float64
@@ -548,6 +654,71 @@ def test_inputs_not_modified_and_lists_accepted():
     assert np.array_equal(orca_velocities(**as_lists, time_step=0.25), out)
     f32 = {k: v.astype(np.float32) for k, v in arrays.items()}
     assert orca_velocities(**f32, time_step=0.25).dtype == np.float64
+    # float32 mode: float64 result holding float32 values, same as from float32 inputs.
+    out32 = orca_velocities(**arrays, time_step=0.25, precision="float32")
+    assert out32.dtype == np.float64 and np.array_equal(out32.astype(np.float32), out32)
+    assert np.array_equal(orca_velocities(**f32, time_step=0.25, precision="float32"), out32)
+    for k, v in arrays.items():
+        assert np.array_equal(v, copies[k]), k
+    # Default is float64; the two modes agree closely on this (feasible) scene.
+    assert np.array_equal(orca_velocities(**arrays, time_step=0.25, precision="float64"), out)
+    np.testing.assert_allclose(out32, out, rtol=0, atol=1e-5)
+
+
+def test_float32_fast_path_kernel():
+    """_orca_kernel picks the float32 computation from float32 arrays (the scalars may stay
+    Python floats), writing into a float64 ``out``, like orca_velocities(precision="float32");
+    its compiled float32 specialisation does no float64 arithmetic at all."""
+    from scr_mj.orca import _NO_MASK, _orca_kernel
+
+    rng = np.random.default_rng(8)
+    a = _random_batch(rng, (5,), 7)
+    a["positions"] *= 0.4  # crowded: exercises linearProgram3 too
+    kw = dict(time_step=0.1, neighbor_dist=4.0, max_neighbors=5, time_horizon=3.0)
+    ref, lp3_ref = _orca_velocities_debug(**a, **kw, precision="float32")
+    assert lp3_ref.any()
+    c = {k: v.astype(np.float32) for k, v in a.items()}
+    out = np.empty((5, 7, 2))
+    lp3 = np.empty((5, 7), bool)
+    _orca_kernel(c["positions"], c["velocities"], c["radii"], c["radii"], c["pref_velocities"],
+                 c["max_speeds"], _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)  # fmt: skip
+    assert np.array_equal(out, ref) and np.array_equal(lp3, lp3_ref)
+    # float64 arrays give the float64 computation.
+    _orca_kernel(a["positions"], a["velocities"], a["radii"], a["radii"], a["pref_velocities"],
+                 a["max_speeds"], _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)  # fmt: skip
+    assert np.array_equal(out, orca_velocities(**a, **kw))
+    # The float32 specialisation does no float64 arithmetic: every float variable of the
+    # kernel and of the linear programs is float32, except the three scalar arguments (cast
+    # once on entry). Fresh uncached copies, as type annotations are not kept in numba's cache.
+    import numba
+
+    from scr_mj.orca import _lp1, _lp2, _lp3
+
+    f32, f64, i64, b1 = (numba.types.float32, numba.types.float64, numba.types.int64,
+                         numba.types.boolean)  # fmt: skip
+    v32 = f32[::1]
+    sigs = {
+        _lp1: (v32, v32, v32, v32, i64, f32, f32, f32, b1),
+        _lp2: (v32, v32, v32, v32, i64, f32, f32, f32, b1),
+        _lp3: (v32, v32, v32, v32, i64, i64, f32, f32, f32, v32, v32, v32, v32),
+        _orca_kernel: (f32[:, :, ::1], f32[:, :, ::1], f32[:, ::1], f32[:, ::1], f32[:, :, ::1],
+                       f32[:, ::1], b1[:, :, ::1], b1, f64, f64, i64, f64, f64[:, :, ::1],
+                       b1[:, ::1]),
+    }  # fmt: skip
+    for fn, sig in sigs.items():
+        fresh = numba.njit(sig, error_model="numpy")(fn.py_func)
+        typemap = fresh.overloads[sig].type_annotation.typemap
+        # float64 literals / globals such as 0.5 or _EPS are only ever passed to F(...) (an
+        # arithmetic use would create a float64 temporary, which is caught).
+        doubles = {
+            name
+            for name, ty in typemap.items()
+            if ty == f64 and not name.startswith("$const") and "load_global" not in name
+        }
+        scalars = {"time_step", "neighbor_dist", "time_horizon"}
+        assert doubles <= scalars | {f"arg.{name}" for name in scalars}, (fn, doubles)
+        ret = fresh.overloads[sig].signature.return_type
+        assert f64 not in getattr(ret, "types", (ret,)), (fn, ret)
 
 
 def _bad_input_cases():
@@ -594,6 +765,16 @@ def _bad_input_cases():
         ({"safety_space": np.zeros(n + 1)}, "safety_space"),
         ({"safety_space": np.nan}, "safety_space"),
         ({"safety_space": -1.0}, "safety_space"),
+        ({"precision": "float16"}, "precision.*float16"),
+        ({"precision": "FLOAT32"}, "precision.*FLOAT32"),
+        ({"precision": np.float32}, "precision"),
+        ({"precision": None}, "precision.*None"),
+        # float32 mode: values that overflow float32 (RVO2's bindings would make them inf).
+        ({**with_value("positions", (1, 0), 1e39), "precision": "float32"}, "positions"),
+        ({**with_value("max_speeds", 2, 4e38), "precision": "float32"}, "max_speeds"),
+        ({"safety_space": 1e39, "precision": "float32"}, "safety_space"),
+        ({"time_step": 1e-50, "precision": "float32"}, "time_step"),
+        ({"time_horizon": 1e39, "precision": "float32"}, "time_horizon"),
     ]
     return good, cases
 

@@ -21,11 +21,16 @@ HUMAN_TIME_CAP = 1000.0
 
 
 def run_episode(env, policy: Policy, case: int | None = None, human_time: bool = True,
-                human_time_cap: float = HUMAN_TIME_CAP) -> EpisodeRecord:
+                human_time_cap: float = HUMAN_TIME_CAP, on_step=None) -> EpisodeRecord:
     """Plays one episode of `env` (case `case` of its phase, if given) with `policy`.
 
     After a success the humans are simulated on until they all reach their goals (at most
     `human_time_cap` seconds from the start) for the human-time metric.
+
+    Args:
+        on_step: optional ``on_step(env, timestep)``, called after the reset and after every
+            control step of the episode (not the continuation), e.g. to grab the substep
+            positions ``env.physics.substep_positions()`` for a video.
     """
     task = env.task
     if case is not None:
@@ -33,10 +38,14 @@ def run_episode(env, policy: Policy, case: int | None = None, human_time: bool =
     timestep = env.reset()
     policy.reset(env)
     recorder = EpisodeRecorder(env, timestep.observation)
+    if on_step is not None:
+        on_step(env, timestep)
     while not timestep.last():
         action = task.robot_action(policy.act(timestep.observation, env))
         timestep = env.step(action)
         recorder.add(action, timestep, task.last_step)
+        if on_step is not None:
+            on_step(env, timestep)
     event = task.last_step.event
     outcome = event if event in ("success", "collision") else "timeout"
     continued = human_time and outcome == "success"
