@@ -6,7 +6,9 @@ Run from the repository root::
 
 Prints microseconds per call (best of several repeats, after warm-up) for a 6-agent scene
 (CrowdNav-sized: robot + 5 humans), a batch of 81 such scenes, the private no-validation
-kernel, and pyrvo (building a fresh simulator + doStep, or updating a persistent one + doStep).
+kernel, each in the default float64 mode and in the RVO2-exact ``precision="float32"`` mode
+(the kernel on float32 arrays), and pyrvo (building a fresh simulator + doStep, or updating a
+persistent one + doStep).
 """
 
 from __future__ import annotations
@@ -75,51 +77,56 @@ def main():
     bpos, bvel, brad, bpref, bvmax = _scenes(rng, N_SCENES, N_AGENTS)
     pos, vel, rad, pref, vmax = bpos[0], bvel[0], brad[0], bpref[0], bvmax[0]
 
-    t0 = time.perf_counter()
-    orca_velocities(pos, vel, rad, pref, vmax, **PARAMS)
-    print(f"first call (numba compile or cache load): {time.perf_counter() - t0:.2f} s")
-
     rows = []
-    rows.append(
-        (
-            f"orca_velocities, 1 scene x {N_AGENTS} agents",
-            _time_us(lambda: orca_velocities(pos, vel, rad, pref, vmax, **PARAMS), 20000),
-            1,
-        )
-    )
     mask = np.ones((N_AGENTS, N_AGENTS), bool)
-    rows.append(
-        (
-            "  ... with neighbor_mask and safety_space",
-            _time_us(
-                lambda: orca_velocities(
-                    pos, vel, rad, pref, vmax, **PARAMS, neighbor_mask=mask, safety_space=0.1
+    for precision in ("float64", "float32"):
+        kw = dict(PARAMS, precision=precision)
+        t0 = time.perf_counter()
+        orca_velocities(pos, vel, rad, pref, vmax, **kw)
+        print(
+            f"first call, {precision} (numba compile or cache load): "
+            f"{time.perf_counter() - t0:.2f} s"
+        )
+        rows.append(
+            (
+                f"orca_velocities {precision}, 1 scene x {N_AGENTS} agents",
+                _time_us(lambda kw=kw: orca_velocities(pos, vel, rad, pref, vmax, **kw), 20000),
+                1,
+            )
+        )
+        rows.append(
+            (
+                "  ... with neighbor_mask and safety_space",
+                _time_us(
+                    lambda kw=kw: orca_velocities(
+                        pos, vel, rad, pref, vmax, **kw, neighbor_mask=mask, safety_space=0.1
+                    ),
+                    20000,
                 ),
-                20000,
-            ),
-            1,
+                1,
+            )
         )
-    )
-    rows.append(
-        (
-            f"orca_velocities, {N_SCENES} scenes x {N_AGENTS} agents",
-            _time_us(lambda: orca_velocities(bpos, bvel, brad, bpref, bvmax, **PARAMS), 2000),
-            N_SCENES,
+        rows.append(
+            (
+                f"orca_velocities {precision}, {N_SCENES} scenes x {N_AGENTS} agents",
+                _time_us(lambda kw=kw: orca_velocities(bpos, bvel, brad, bpref, bvmax, **kw), 2000),
+                N_SCENES,
+            )
         )
-    )
-    _, args = _prepare(
-        pos, vel, rad, pref, vmax, PARAMS["time_step"], PARAMS["neighbor_dist"],
-        PARAMS["max_neighbors"], PARAMS["time_horizon"], None, None,
-    )  # fmt: skip
-    out = np.empty((1, N_AGENTS, 2))
-    lp3 = np.empty((1, N_AGENTS), bool)
-    rows.append(
-        (
-            f"_orca_kernel (no validation), 1 scene x {N_AGENTS}",
-            _time_us(lambda: _orca_kernel(*args, out, lp3), 20000),
-            1,
+        # The kernel's precision is the dtype of the arrays _prepare returns.
+        _, args = _prepare(
+            pos, vel, rad, pref, vmax, PARAMS["time_step"], PARAMS["neighbor_dist"],
+            PARAMS["max_neighbors"], PARAMS["time_horizon"], None, None, precision,
+        )  # fmt: skip
+        out = np.empty((1, N_AGENTS, 2))
+        lp3 = np.empty((1, N_AGENTS), bool)
+        rows.append(
+            (
+                f"_orca_kernel {precision} (no validation), 1 scene x {N_AGENTS}",
+                _time_us(lambda args=args, out=out, lp3=lp3: _orca_kernel(*args, out, lp3), 20000),
+                1,
+            )
         )
-    )
 
     try:
         import pyrvo

@@ -62,9 +62,15 @@ class HumanCrowdPolicy:
         active: (H,) bool, which humans are in the scene (others are ignored and get 0).
         robot_visible: whether humans take the robot into account.
         time_step: the control step (s).
+        precision: ``"float64"``, or ``"float32"`` to compute exactly as RVO2 (and so
+            CrowdNav) does, rounding included.
     """
 
-    def __init__(self, radii, v_prefs, goals, active, robot_visible: bool, time_step: float):
+    def __init__(self, radii, v_prefs, goals, active, robot_visible: bool, time_step: float,
+                 precision: str = "float64"):
+        if precision not in ("float64", "float32"):
+            raise ValueError(f"orca_precision must be 'float64' or 'float32', got {precision!r}")
+        self._dtype = np.float32 if precision == "float32" else np.float64
         n = len(radii)
         self.active = np.asarray(active, dtype=bool)
         sees = np.zeros((n, n), dtype=bool)
@@ -87,7 +93,8 @@ class HumanCrowdPolicy:
         """(H, 2) new velocities of the humans from (1 + H, 2) current agent states."""
         commands = np.empty((len(self.active), 2))
         _crowd_velocities(
-            np.ascontiguousarray(positions, dtype=float).reshape(1, -1, 2),
+            # The kernel computes in the dtype of the positions (see scr_mj.orca).
+            np.ascontiguousarray(positions, dtype=self._dtype).reshape(1, -1, 2),
             np.ascontiguousarray(velocities, dtype=float).reshape(1, -1, 2),
             self._goals, self._radii, self._max_speeds, self.neighbor_mask, self.active,
             self._time_step, self._pref, self._out, self._lp3, commands,

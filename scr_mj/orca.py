@@ -34,7 +34,7 @@ order and association of the operations follow RVO2's C++ expression by expressi
   radius to RVO2 gets) and then performs exactly RVO2's float32 operations, ``sqrt``, ``fabs``
   and ``RVO_EPSILON`` included. No FMA contraction on either side (numba does not contract
   without fastmath; the ``pyrvo`` x86-64 wheel uses plain SSE float ops), so the result is RVO2's
-  bit for bit: 0 difference on every one of ~380,000 agents of random scenes in testing
+  bit for bit: 0 difference on every one of over 400,000 agents of random scenes in testing
   (crowded, unrounded inputs, ``safety_space``, ``neighbor_mask``), including the
   ill-conditioned ``linearProgram3`` cases below. Use it to reproduce RVO2 (and
   CrowdNav) exactly. Note that identities that hold in real arithmetic, such as the
@@ -90,6 +90,10 @@ RVO_EPSILON = float(np.float32(1e-5))
 _EPS = RVO_EPSILON  # module-level float constant: frozen into the compiled kernels
 _NO_MASK = np.zeros((1, 1, 1), dtype=np.bool_)  # placeholder mask when neighbor_mask is None
 _PRECISIONS = {"float64": np.float64, "float32": np.float32}  # precision= -> kernel dtype
+# A float64 value rounds (to nearest, ties to even) to a positive finite float32 iff it lies
+# strictly between these two: half the smallest subnormal, and the midpoint of FLT_MAX and 2**128.
+_F32_ROUNDS_TO_ZERO = 2.0**-150
+_F32_ROUNDS_TO_INF = 2.0**128 - 2.0**103
 
 
 # --------------------------------------------------------------------------------------------
@@ -291,13 +295,15 @@ def _orca_kernel(
     - ``lp3_used``: bool ``(B, N)``, set to whether agent's linear program was infeasible and
       ``linearProgram3`` was run (diagnostics).
 
-    **Precision is the dtype of** ``positions``: float64 arrays give the float64 computation
-    (``precision="float64"``), float32 arrays the RVO2-exact float32 one
-    (``precision="float32"``; a separate compiled specialisation). Every other float input
-    (arrays and the three float scalars) is cast to that dtype when read, as RVO2's bindings
-    cast to ``float``; for speed give all float arrays the dtype of ``positions`` (mixed dtypes
-    work but compile yet another specialisation). The results are stored into ``out``
-    (float32 values convert to float64 exactly).
+    **The precision is the dtype of** ``positions``: float64 gives the float64 computation
+    (``precision="float64"``), float32 the RVO2-exact float32 one (``precision="float32"``).
+    Every other float input (arrays of either dtype, and the three float scalars) is rounded to
+    that dtype when read, exactly as RVO2's bindings cast to ``float``, so in float32 mode only
+    ``positions`` needs converting (``positions.astype(np.float32)``; that is what
+    :func:`orca_velocities` passes, with float64 other arrays). Each combination of dtypes is
+    a separate compiled specialisation (cached on disk). The results are stored into ``out``
+    (float32 values convert to float64 exactly). In float32 mode, inputs that overflow float32
+    (``|x| >= 2**128 - 2**103``) become inf, as in RVO2; :func:`orca_velocities` rejects them.
 
     ``out`` must not alias ``velocities``. Typical use, with arrays allocated once::
 
@@ -446,31 +452,33 @@ def _orca_kernel(
 
 
 @numba.njit(cache=True)
-def _all_finite(a):
+def _all_below(a, limit):
+    """True iff every ``|x| < limit`` (False on NaN); ``limit = inf`` tests finiteness."""
     for x in a.flat:
-        if not np.isfinite(x):
+        if not abs(x) < limit:
             return False
     return True
 
 
 @numba.njit(cache=True)
-def _all_finite_non_negative(a):
+def _all_non_negative_below(a, limit):
     for x in a.flat:
-        if not (np.isfinite(x) and x >= 0.0):
+        if not (x >= 0.0 and x < limit):
             return False
     return True
 
 
 @numba.njit(cache=True)
-def _values_ok(positions, velocities, pref_velocities, radii, own_radii, max_speeds):
-    """True iff all values are finite and the radii and max speeds are >= 0 (fast check)."""
+def _values_ok(positions, velocities, pref_velocities, radii, own_radii, max_speeds, limit):
+    """True iff all values are below ``limit`` in magnitude (``inf``: finite; float32 mode:
+    they do not overflow float32) and the radii and max speeds are >= 0 (fast check)."""
     return (
-        _all_finite(positions)
-        and _all_finite(velocities)
-        and _all_finite(pref_velocities)
-        and _all_finite_non_negative(radii)
-        and _all_finite_non_negative(own_radii)
-        and _all_finite_non_negative(max_speeds)
+        _all_below(positions, limit)
+        and _all_below(velocities, limit)
+        and _all_below(pref_velocities, limit)
+        and _all_non_negative_below(radii, limit)
+        and _all_non_negative_below(own_radii, limit)
+        and _all_non_negative_below(max_speeds, limit)
     )
 
 
@@ -500,7 +508,7 @@ def _check_scalar(name, value, *, positive=False, allow_inf=False):
     return v
 
 
-def _raise_bad_values(arrays, own_radii):
+def _raise_bad_values(arrays, own_radii, limit):
     """Slow path: find the first bad entry and raise a ValueError that names it."""
     for name, arr, non_negative in arrays:
         if arr is None:
@@ -520,6 +528,17 @@ def _raise_bad_values(arrays, own_radii):
             f"safety_space makes an agent's own radius negative (radii + safety_space = "
             f"{float(own_radii[b, i])!r} for agent {i} of flattened scene {b})"
         )
+    # float32 mode: finite float64 values that overflow float32 (safety_space itself, last in
+    # `arrays`, only matters through the own radii).
+    for name, arr, _ in arrays[:-1] + [("radii + safety_space", own_radii, True)]:
+        bad = np.argwhere(np.abs(arr) >= limit)
+        if len(bad):
+            idx = tuple(int(k) for k in bad[0])
+            where = " (flattened scene, agent)" if arr is own_radii else ""
+            raise ValueError(
+                f"{name} contains a value {float(arr[idx])!r} at index {idx}{where} that "
+                f"overflows float32 (precision='float32')"
+            )
     raise AssertionError("unreachable: _values_ok reported a bad value")  # pragma: no cover
 
 
@@ -529,35 +548,6 @@ def _check_precision(precision):
     return _PRECISIONS[precision]
 
 
-def _to_float32(pos3, vel3, pref3, rad2, own2, vmax2, dt, th):
-    """Cast the validated float64 kernel inputs to float32, as RVO2's bindings cast them to
-    ``float``. Raises a ValueError naming the first value that overflows float32 (or a time
-    step / horizon that does not stay positive and finite)."""
-    named = [("positions", pos3), ("velocities", vel3), ("pref_velocities", pref3),
-             ("radii", rad2), ("max_speeds", vmax2)]  # fmt: skip
-    if own2 is not rad2:
-        named.append(("radii + safety_space", own2))
-    with np.errstate(over="ignore"):  # overflow is reported below, naming the value
-        cast = [arr.astype(np.float32) for _, arr in named]
-    own32 = cast[5] if own2 is not rad2 else cast[3]
-    if not _values_ok(cast[0], cast[1], cast[2], cast[3], own32, cast[4]):
-        for (name, arr), arr32 in zip(named, cast, strict=True):
-            bad = np.argwhere(~np.isfinite(arr32))
-            if len(bad):
-                idx = tuple(int(k) for k in bad[0])
-                raise ValueError(
-                    f"{name} contains a value {float(arr[idx])!r} at index {idx} (of the "
-                    f"flattened batch) that overflows float32 (precision='float32')"
-                )
-    for name, value in (("time_step", dt), ("time_horizon", th)):
-        with np.errstate(over="ignore"):
-            v32 = np.float32(value)
-        if not (np.isfinite(v32) and v32 > 0.0):
-            raise ValueError(f"{name} = {value!r} is not a positive finite float32 value "
-                             f"(precision='float32')")  # fmt: skip
-    return cast[0], cast[1], cast[2], cast[3], own32, cast[4]
-
-
 def _prepare(
     positions, velocities, radii, pref_velocities, max_speeds, time_step, neighbor_dist,
     max_neighbors, time_horizon, neighbor_mask, safety_space, precision="float64",
@@ -565,8 +555,9 @@ def _prepare(
     """Validate and convert the inputs of :func:`orca_velocities`.
 
     Returns ``(batch_shape, args)`` where ``args`` are the leading arguments of
-    :func:`_orca_kernel` (everything except ``out`` and ``lp3_used``): float64 arrays, or
-    float32 arrays (cast from the float64 ones) for ``precision="float32"``.
+    :func:`_orca_kernel` (everything except ``out`` and ``lp3_used``): float64 arrays, except
+    for ``precision="float32"`` the positions, cast to float32 (which makes the kernel compute
+    in float32, rounding the other inputs to float32 as it reads them).
     """
     dtype = _check_precision(precision)
     pos = _as_float_array("positions", positions)
@@ -604,6 +595,13 @@ def _prepare(
     dt = _check_scalar("time_step", time_step, positive=True)
     nd = _check_scalar("neighbor_dist", neighbor_dist, allow_inf=True)
     th = _check_scalar("time_horizon", time_horizon, positive=True)
+    if dtype is np.float32:
+        for name, value in (("time_step", dt), ("time_horizon", th)):
+            if not _F32_ROUNDS_TO_ZERO < value < _F32_ROUNDS_TO_INF:
+                raise ValueError(
+                    f"{name} = {value!r} is not a positive finite float32 value "
+                    f"(precision='float32')"
+                )
     if isinstance(max_neighbors, bool | np.bool_) or not isinstance(
         max_neighbors, int | np.integer
     ):
@@ -634,7 +632,8 @@ def _prepare(
         own2 = rad2
     else:
         own2 = (rad + safety).reshape(nb, n)  # fresh array of shape lead
-    if not _values_ok(pos3, vel3, pref3, rad2, own2, vmax2):
+    limit = _F32_ROUNDS_TO_INF if dtype is np.float32 else math.inf
+    if not _values_ok(pos3, vel3, pref3, rad2, own2, vmax2, limit):
         _raise_bad_values(
             [
                 ("positions", pos, False),
@@ -645,11 +644,10 @@ def _prepare(
                 ("safety_space", safety, False),
             ],
             own_radii=own2,
+            limit=limit,
         )
-    if dtype == np.float32:
-        pos3, vel3, pref3, rad2, own2, vmax2 = _to_float32(
-            pos3, vel3, pref3, rad2, own2, vmax2, dt, th
-        )
+    if dtype is np.float32:
+        pos3 = pos3.astype(np.float32)
     args = (pos3, vel3, rad2, own2, pref3, vmax2, mask, use_mask, dt, nd, max_nb, th)
     return batch_shape, args
 

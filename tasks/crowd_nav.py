@@ -295,6 +295,7 @@ class CrowdNavTask(base.Task):
         time_limit: float = DEFAULT_TIME_LIMIT,
         control_timestep: float = CONTROL_TIMESTEP,
         scene_params: scenes.SceneParams = scenes.SceneParams(),
+        orca_precision: str = "float64",
         random=None,
     ):
         """Initialises the task; every argument is checked and a bad one raises ValueError.
@@ -313,6 +314,8 @@ class CrowdNavTask(base.Task):
             time_limit: episode length in s.
             control_timestep: control step in s (0.25 in CrowdNav).
             scene_params: scene generator geometry and agent attributes.
+            orca_precision: the humans' ORCA arithmetic: ``"float64"``, or ``"float32"`` for
+                RVO2's (and so CrowdNav's) exact results.
             random: seed or RandomState of the task (train-phase stream).
         """
         if scene_rule not in scenes.SCENE_RULES:
@@ -335,6 +338,9 @@ class CrowdNavTask(base.Task):
             raise ValueError(f"robot_visible must be a bool, got {robot_visible!r}")
         if dynamics not in arena.DYNAMICS_MODES:
             raise ValueError(f"dynamics must be one of {arena.DYNAMICS_MODES}, got {dynamics!r}")
+        if orca_precision not in ("float64", "float32"):
+            raise ValueError(f"orca_precision must be 'float64' or 'float32', got "
+                             f"{orca_precision!r}")
         if reward not in rewards.REWARD_PRESETS:
             raise ValueError(f"reward must be one of {rewards.REWARD_PRESETS}, got {reward!r}")
         if phase not in scenes.PHASES:
@@ -358,6 +364,7 @@ class CrowdNavTask(base.Task):
         self.time_limit = float(time_limit)
         self.control_timestep = float(control_timestep)
         self.scene_params = scene_params
+        self.orca_precision = orca_precision
         self._next_case = case
         self._fixed_scene: scenes.Scene | None = None
         self.case: int | None = None
@@ -431,7 +438,7 @@ class CrowdNavTask(base.Task):
         physics.set_agent_velocity_commands(np.zeros_like(positions))
         self.crowd_policy = HumanCrowdPolicy(
             radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
-            self.control_timestep,
+            self.control_timestep, self.orca_precision,
         )
         self.human_arrival_times = np.full(h_max, np.nan)
         self.last_step = None

@@ -91,6 +91,21 @@ def test_orca_row_of_the_paper_kinematic():
 
 
 @pytest.mark.slow
+def test_crowdnav_exact_setting_reproduces_its_figures():
+    """With RVO2's float32 arithmetic and CrowdNav's effective 24 s limit, the kinematic ORCA
+    run gives CrowdNav's own figures: 0.992 (4 timeouts), 12.29 s, return 0.2841."""
+    records = run_episodes(
+        "circle_crossing", make_policy("orca", precision="float32"), range(500),
+        task_kwargs={**KINEMATIC_TEST, "orca_precision": "float32", "time_limit": 24.0},
+        workers=2, human_time=False)
+    summary = metrics.summarize(records, n_boot=10)
+    assert sum(r.outcome == "timeout" for r in records) == 4
+    assert summary["success_rate"]["mean"] == 0.992
+    assert summary["nav_time"]["mean"] == pytest.approx(12.29, abs=0.005)
+    assert summary["avg_return"]["mean"] == pytest.approx(0.2841, abs=0.0001)
+
+
+@pytest.mark.slow
 def test_orca_invisible_matches_crowdnavs_published_row():
     """CrowdNav's published ORCA row (robot invisible, safety 0): 0.43 / 0.57 / 10.86 s."""
     records = run_episodes("circle_crossing_invisible", make_policy("orca", safety_space=0.0),
@@ -115,7 +130,7 @@ def test_cli_evaluate_writes_json_and_markdown(tmp_path, capsys):
     assert [row["case"] for row in result["per_episode"]] == [0, 1, 2, 3]
     assert {"case", "outcome", "nav_time", "return"} <= set(result["per_episode"][0])
     config = result["config"]
-    assert config["policy"] == {"name": "orca", "safety_space": 0.15}
+    assert config["policy"] == {"name": "orca", "safety_space": 0.15, "precision": "float64"}
     assert config["task_kwargs"]["phase"] == "test" and config["package_version"]
     assert "success" in md.read_text() and "human time" in md.read_text()
     assert set(tmp_path.iterdir()) == {out, md}  # no temporary files left behind

@@ -34,9 +34,11 @@ used for N > 10.
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -45,7 +47,16 @@ try:
 except ImportError:  # pragma: no cover - running from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from scr_mj.orca import RVO_EPSILON, _orca_velocities_debug, orca_velocities
+from scr_mj.orca import (
+    _NO_MASK,
+    RVO_EPSILON,
+    _lp1,
+    _lp2,
+    _lp3,
+    _orca_kernel,
+    _orca_velocities_debug,
+    orca_velocities,
+)
 
 TOL = 1e-4  # m/s, parity tolerance per velocity component
 EXACT_TOL = 1e-6  # m/s, bound on the max difference over all agents in float32 mode (0 seen)
@@ -665,35 +676,41 @@ def test_inputs_not_modified_and_lists_accepted():
     np.testing.assert_allclose(out32, out, rtol=0, atol=1e-5)
 
 
-def test_float32_fast_path_kernel():
-    """_orca_kernel picks the float32 computation from float32 arrays (the scalars may stay
-    Python floats), writing into a float64 ``out``, like orca_velocities(precision="float32");
-    its compiled float32 specialisation does no float64 arithmetic at all."""
-    from scr_mj.orca import _NO_MASK, _orca_kernel
+# Float arithmetic, comparisons and math intrinsics on doubles in LLVM IR (fptrunc / fpext casts,
+# i.e. reading float64 inputs and storing into the float64 `out`, are allowed), and any FMA.
+_DOUBLE_MATH = re.compile(
+    r"= (?:fadd|fsub|fmul|fdiv|frem|fneg|fcmp)\b[^=]*\bdouble\b|@llvm\.\w+\.f64|fmuladd|llvm\.fma"
+)
 
+
+def test_float32_fast_path_kernel():
+    """_orca_kernel computes in float32 when positions are float32 (the other arrays may be
+    float64 or float32, the scalars Python floats: all are rounded to float32 when read, as
+    orca_velocities(precision="float32") relies on), writing into a float64 ``out``; its
+    float32 code does no float64 arithmetic at all and no FMA."""
     rng = np.random.default_rng(8)
     a = _random_batch(rng, (5,), 7)
     a["positions"] *= 0.4  # crowded: exercises linearProgram3 too
     kw = dict(time_step=0.1, neighbor_dist=4.0, max_neighbors=5, time_horizon=3.0)
     ref, lp3_ref = _orca_velocities_debug(**a, **kw, precision="float32")
     assert lp3_ref.any()
-    c = {k: v.astype(np.float32) for k, v in a.items()}
+    names = ("positions", "velocities", "radii", "radii", "pref_velocities", "max_speeds")
     out = np.empty((5, 7, 2))
     lp3 = np.empty((5, 7), bool)
-    _orca_kernel(c["positions"], c["velocities"], c["radii"], c["radii"], c["pref_velocities"],
-                 c["max_speeds"], _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)  # fmt: skip
-    assert np.array_equal(out, ref) and np.array_equal(lp3, lp3_ref)
+    layouts = {
+        "float32 positions": {**a, "positions": a["positions"].astype(np.float32)},
+        "all float32": {k: v.astype(np.float32) for k, v in a.items()},
+    }
+    for label, arrays in layouts.items():
+        out[:] = np.nan
+        _orca_kernel(*(arrays[k] for k in names), _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)
+        assert np.array_equal(out, ref) and np.array_equal(lp3, lp3_ref), label
     # float64 arrays give the float64 computation.
-    _orca_kernel(a["positions"], a["velocities"], a["radii"], a["radii"], a["pref_velocities"],
-                 a["max_speeds"], _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)  # fmt: skip
+    _orca_kernel(*(a[k] for k in names), _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)
     assert np.array_equal(out, orca_velocities(**a, **kw))
-    # The float32 specialisation does no float64 arithmetic: every float variable of the
-    # kernel and of the linear programs is float32, except the three scalar arguments (cast
-    # once on entry). Fresh uncached copies, as type annotations are not kept in numba's cache.
-    import numba
 
-    from scr_mj.orca import _lp1, _lp2, _lp3
-
+    # Generated code of the float32 specialisations (fresh uncached copies: numba does not
+    # keep the IR of cached functions): no float64 arithmetic, no FMA contraction.
     f32, f64, i64, b1 = (numba.types.float32, numba.types.float64, numba.types.int64,
                          numba.types.boolean)  # fmt: skip
     v32 = f32[::1]
@@ -701,24 +718,17 @@ def test_float32_fast_path_kernel():
         _lp1: (v32, v32, v32, v32, i64, f32, f32, f32, b1),
         _lp2: (v32, v32, v32, v32, i64, f32, f32, f32, b1),
         _lp3: (v32, v32, v32, v32, i64, i64, f32, f32, f32, v32, v32, v32, v32),
-        _orca_kernel: (f32[:, :, ::1], f32[:, :, ::1], f32[:, ::1], f32[:, ::1], f32[:, :, ::1],
-                       f32[:, ::1], b1[:, :, ::1], b1, f64, f64, i64, f64, f64[:, :, ::1],
+        # as called by orca_velocities(precision="float32")
+        _orca_kernel: (f32[:, :, ::1], f64[:, :, ::1], f64[:, ::1], f64[:, ::1], f64[:, :, ::1],
+                       f64[:, ::1], b1[:, :, ::1], b1, f64, f64, i64, f64, f64[:, :, ::1],
                        b1[:, ::1]),
     }  # fmt: skip
     for fn, sig in sigs.items():
         fresh = numba.njit(sig, error_model="numpy")(fn.py_func)
-        typemap = fresh.overloads[sig].type_annotation.typemap
-        # float64 literals / globals such as 0.5 or _EPS are only ever passed to F(...) (an
-        # arithmetic use would create a float64 temporary, which is caught).
-        doubles = {
-            name
-            for name, ty in typemap.items()
-            if ty == f64 and not name.startswith("$const") and "load_global" not in name
-        }
-        scalars = {"time_step", "neighbor_dist", "time_horizon"}
-        assert doubles <= scalars | {f"arg.{name}" for name in scalars}, (fn, doubles)
-        ret = fresh.overloads[sig].signature.return_type
-        assert f64 not in getattr(ret, "types", (ret,)), (fn, ret)
+        ir = fresh.inspect_llvm(sig)
+        assert "fmul float" in ir  # sanity: this is the float32 code
+        bad = sorted({m.group(0) for m in _DOUBLE_MATH.finditer(ir)})
+        assert not bad, (fn.__name__, bad)
 
 
 def _bad_input_cases():

@@ -97,6 +97,7 @@ def test_unknown_task_name_is_named():
         ({"robot_visible": "yes"}, "yes"),
         ({"humans": 5}, "humans"),
         ({"human_num": None}, "human_num"),
+        ({"orca_precision": "half"}, "half"),
     ],
 )
 def test_bad_task_kwargs_are_named(kwargs, needle):

@@ -28,38 +28,42 @@ class OrcaRobot(Policy):
 
     Args:
         safety_space: extra clearance per agent (m); 0.15 in the paper's ORCA row.
+        precision: ``"float64"``, or ``"float32"`` to compute exactly as RVO2 does.
     """
 
     name = "orca"
 
-    def __init__(self, safety_space: float = 0.15):
+    def __init__(self, safety_space: float = 0.15, precision: str = "float64"):
         if not (np.isfinite(safety_space) and safety_space >= 0):
             raise ValueError(f"safety_space must be a number >= 0, got {safety_space!r}")
+        if precision not in ("float64", "float32"):
+            raise ValueError(f"precision must be 'float64' or 'float32', got {precision!r}")
         self.safety_space = float(safety_space)
+        self.precision = precision
 
     def act(self, observation, env) -> np.ndarray:
         robot = observation["robot"]
         visible = observation["humans"][observation["human_mask"]]
         positions = np.concatenate([robot[None, 0:2], visible[:, 0:2]])
         velocities = np.concatenate([robot[None, 2:4], visible[:, 2:4]])
-        radii = np.concatenate([[robot[4]], visible[:, 4]]) + humans.ORCA_RADIUS_MARGIN
+        # As in CrowdNav's robot simulation every agent is inflated by 0.01 + safety_space;
+        # only the robot's row of the result is used.
+        radii = np.concatenate([[robot[4]], visible[:, 4]]) + (
+            humans.ORCA_RADIUS_MARGIN + self.safety_space)
         pref = np.zeros_like(positions)
         pref[0] = _goal_velocity(robot, 1.0)
         max_speeds = np.ones(len(positions))
         max_speeds[0] = robot[7]
-        # Only the robot's row is used. Its pair margin 2 * (0.01 + s) is the robot's own
-        # radius r + 0.01 + 2 s against the humans' r + 0.01.
-        safety = np.zeros(len(positions))
-        safety[0] = 2.0 * self.safety_space
         new = orca_velocities(
             positions, velocities, radii, pref, max_speeds, time_step=env.control_timestep(),
             neighbor_dist=humans.NEIGHBOR_DIST, max_neighbors=humans.MAX_NEIGHBORS,
-            time_horizon=humans.TIME_HORIZON, safety_space=safety,
+            time_horizon=humans.TIME_HORIZON, precision=self.precision,
         )
         return new[0]
 
     def config(self) -> dict:
-        return {"name": self.name, "safety_space": self.safety_space}
+        return {"name": self.name, "safety_space": self.safety_space,
+                "precision": self.precision}
 
 
 @register("linear")
