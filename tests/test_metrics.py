@@ -23,11 +23,13 @@ def make_record(velocities=None, positions=None, rewards=None, min_distances=Non
     rewards = np.zeros(steps) if rewards is None else np.asarray(rewards, dtype=float)
     min_distances = (np.full(steps, 1.0) if min_distances is None
                      else np.asarray(min_distances, dtype=float))
+    robot = np.zeros((steps + 1, 9))
+    robot[:, 0:2] = positions
+    robot[:, 2:4] = velocities
+    robot[:, 4], robot[:, 7] = 0.3, 1.0
     return EpisodeRecord(
         case=0, dt=DT, robot_radius=0.3, robot_v_pref=1.0, human_radii=np.full(len(arrivals), 0.3),
-        robot_positions=np.asarray(positions, dtype=float), robot_velocities=velocities,
-        human_positions=np.zeros((steps + 1, len(arrivals), 2)),
-        human_velocities=np.zeros((steps + 1, len(arrivals), 2)),
+        robot_states=robot, human_states=np.zeros((steps + 1, len(arrivals), 5)),
         actions=velocities[1:] if actions is None else np.asarray(actions, dtype=float),
         min_distances=min_distances, rewards=rewards, events=["none"] * steps, outcome=outcome,
         human_arrival_times=np.asarray(arrivals, dtype=float),

@@ -19,10 +19,9 @@ class EpisodeRecord:
         robot_radius: robot disc radius (m).
         robot_v_pref: robot preferred speed (m/s); the discount is 0.9 per dt * v_pref.
         human_radii: (H,) radii of the humans in the scene.
-        robot_positions: (T + 1, 2) robot positions.
-        robot_velocities: (T + 1, 2) robot velocities (the physical ones, from the joints).
-        human_positions: (T + 1, H, 2) human positions.
-        human_velocities: (T + 1, H, 2) human velocities.
+        robot_states: (T + 1, 9) the robot rows of the observations (px, py, vx, vy, radius,
+            gx, gy, v_pref, theta; velocities are the physical ones, from the joints).
+        human_states: (T + 1, H, 5) the rows of the humans in the scene (px, py, vx, vy, r).
         actions: (T, 2) robot velocity commands (after the task's clipping to v_pref).
         min_distances: (T,) minimum surface distance robot-human over each step (m).
         rewards: (T,) rewards.
@@ -39,10 +38,8 @@ class EpisodeRecord:
     robot_radius: float
     robot_v_pref: float
     human_radii: np.ndarray
-    robot_positions: np.ndarray
-    robot_velocities: np.ndarray
-    human_positions: np.ndarray
-    human_velocities: np.ndarray
+    robot_states: np.ndarray
+    human_states: np.ndarray
     actions: np.ndarray
     min_distances: np.ndarray
     rewards: np.ndarray
@@ -50,6 +47,22 @@ class EpisodeRecord:
     outcome: str
     human_arrival_times: np.ndarray
     human_time_continued: bool = False
+
+    @property
+    def robot_positions(self) -> np.ndarray:
+        return self.robot_states[:, 0:2]
+
+    @property
+    def robot_velocities(self) -> np.ndarray:
+        return self.robot_states[:, 2:4]
+
+    @property
+    def human_positions(self) -> np.ndarray:
+        return self.human_states[..., 0:2]
+
+    @property
+    def human_velocities(self) -> np.ndarray:
+        return self.human_states[..., 2:4]
 
     @property
     def num_steps(self) -> int:
@@ -81,15 +94,15 @@ class EpisodeRecorder:
         self.robot_radius = float(first_observation["robot"][4])
         self.robot_v_pref = float(first_observation["robot"][7])
         self.human_radii = first_observation["humans"][mask, 4].copy()
-        self._robot = [first_observation["robot"][0:4].copy()]
-        self._humans = [first_observation["humans"][mask, 0:4].copy()]
+        self._robot = [first_observation["robot"].copy()]
+        self._humans = [first_observation["humans"][mask].copy()]
         self._actions, self._min_distances, self._rewards, self._events = [], [], [], []
 
     def add(self, action, timestep, step_info) -> None:
         """Adds one control step: the (clipped) action, the new timestep and the task's info."""
         obs = timestep.observation
-        self._robot.append(obs["robot"][0:4].copy())
-        self._humans.append(obs["humans"][self._mask, 0:4].copy())
+        self._robot.append(obs["robot"].copy())
+        self._humans.append(obs["humans"][self._mask].copy())
         self._actions.append(np.asarray(action, dtype=float))
         self._min_distances.append(step_info.min_distance)
         self._rewards.append(timestep.reward)
@@ -98,13 +111,11 @@ class EpisodeRecorder:
     def finish(self, outcome: str, human_arrival_times, continued: bool) -> EpisodeRecord:
         if outcome not in OUTCOMES:
             raise ValueError(f"outcome must be one of {OUTCOMES}, got {outcome!r}")
-        robot = np.array(self._robot)
-        humans = np.array(self._humans).reshape(len(self._humans), -1, 4)
         return EpisodeRecord(
             case=self.case, dt=self.dt, robot_radius=self.robot_radius,
             robot_v_pref=self.robot_v_pref, human_radii=self.human_radii,
-            robot_positions=robot[:, 0:2], robot_velocities=robot[:, 2:4],
-            human_positions=humans[..., 0:2], human_velocities=humans[..., 2:4],
+            robot_states=np.array(self._robot),
+            human_states=np.array(self._humans).reshape(len(self._humans), -1, 5),
             actions=np.array(self._actions).reshape(-1, 2),
             min_distances=np.array(self._min_distances, dtype=float),
             rewards=np.array(self._rewards, dtype=float), events=list(self._events),

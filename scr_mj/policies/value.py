@@ -1,0 +1,222 @@
+"""Value-based policies (CADRL, LSTM-RL, SARL, IB): one-step look-ahead over 81 actions.
+
+Each decision (SPEC section 4): at the goal, stop; while training, with probability epsilon a
+uniformly random action (from the policy's own generator, not the scene's); otherwise the task's
+look-ahead predicts, for all 81 candidate velocities at once, the robot's next state, the
+humans' next states and the step reward r(a), and the policy takes the first maximum of
+r(a) + gamma^(dt v_pref) V(s'(a)), where V is evaluated in one batched network call on the 81
+next joint states (occupancy maps, when used, are built for each candidate: SPEC 12.2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scr_mj import actions, state
+from scr_mj.networks import build_network
+from scr_mj.policies.base import Policy, register
+
+CHECKPOINT_FORMAT = "scr_mj.policy"
+CHECKPOINT_VERSION = 1
+PRETRAINED_DIR = Path(__file__).resolve().parent.parent / "pretrained"
+#: Where a scene has no human at all, the networks see one standing 10 m behind the robot's
+#: start (CrowdNav's placeholder for its empty static scenes).
+_PLACEHOLDER_HUMAN = np.array([0.0, -10.0, 0.0, 0.0, 0.3])
+
+
+@dataclasses.dataclass(frozen=True)
+class ValueConfig:
+    """What a value policy is, beyond its weights.
+
+    Attributes:
+        kind: network: ``cadrl``, ``lstm_rl`` or ``sarl``.
+        with_om: append each human's 4 x 4 x 3 occupancy map to its row (61 inputs).
+        om_include_robot: the robot is a neighbour in the maps (the SCR fork's choice).
+        om_layout: ``channel_major`` (SCR fork) or ``interleaved`` (CrowdNav).
+        gamma: discount per second at v_pref = 1 (0.9; the step discount is
+            gamma^(dt v_pref)).
+    """
+
+    kind: str
+    with_om: bool = False
+    om_include_robot: bool = True
+    om_layout: str = "channel_major"
+    gamma: float = 0.9
+
+    def __post_init__(self):
+        build_network(self.kind, 13)  # validates the kind
+        if self.om_layout not in state.OM_LAYOUTS:
+            raise ValueError(f"om_layout must be one of {state.OM_LAYOUTS}, got "
+                             f"{self.om_layout!r}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+
+    @property
+    def input_dim(self) -> int:
+        return state.ROTATED_FEATURES + (state.OM_FEATURES if self.with_om else 0)
+
+
+#: Registry names -> configuration of the shipped variant.
+VALUE_POLICIES = {
+    "cadrl": ValueConfig("cadrl"),
+    "lstm_rl": ValueConfig("lstm_rl"),
+    "sarl": ValueConfig("sarl"),
+    "ib": ValueConfig("sarl"),  # SARL trained and tested with the robot invisible
+}
+
+
+class ValuePolicy(Policy):
+    """A value network with CrowdNav's one-step look-ahead action selection.
+
+    Attributes:
+        net: the value network (`scr_mj.networks`).
+        epsilon: exploration probability, used only while `exploring`.
+        exploring: training mode (epsilon-greedy); False for evaluation.
+    """
+
+    learned = True
+
+    def __init__(self, name: str, config: ValueConfig, net: torch.nn.Module | None = None,
+                 seed: int = 0):
+        self.name = name
+        self.value_config = config
+        self.net = net if net is not None else build_network(config.kind, config.input_dim)
+        self.net.eval()
+        self.epsilon = 0.0
+        self.exploring = False
+        self.rng = np.random.default_rng(seed)
+        self._actions = {}
+
+    # -- features ---------------------------------------------------------------------------
+    def features(self, robot, humans, mask):
+        """(x, mask) tensors for robot states (..., 9), humans (..., H, 5), masks (..., H)."""
+        x, m = self.features_np(robot, humans, mask)
+        return torch.from_numpy(x), torch.from_numpy(m)
+
+    def features_np(self, robot, humans, mask):
+        """(x float32 (..., H, F), mask bool (..., H)) arrays of the value network's inputs."""
+        robot = np.asarray(robot, dtype=float)
+        humans = np.asarray(humans, dtype=float)
+        mask = np.asarray(mask, dtype=bool)
+        empty = ~mask.any(axis=-1)
+        if empty.any():  # no human: one far-away placeholder
+            humans = humans.copy()
+            mask = mask.copy()
+            humans[empty, 0] = _PLACEHOLDER_HUMAN
+            mask[empty, 0] = True
+        c = self.value_config
+        x = state.value_features(robot, humans, mask, with_om=c.with_om,
+                                 include_robot=c.om_include_robot, layout=c.om_layout)
+        mask = np.broadcast_to(mask, x.shape[:-1])
+        return np.ascontiguousarray(x, dtype=np.float32), np.ascontiguousarray(mask)
+
+    def value(self, robot, humans, mask) -> np.ndarray:
+        """V of joint states (without gradients)."""
+        x, m = self.features(robot, humans, mask)
+        squeeze = x.ndim == 2
+        if squeeze:
+            x, m = x[None], m[None]
+        with torch.no_grad():
+            v = self.net(x, m).numpy()
+        return v[0] if squeeze else v
+
+    # -- acting -----------------------------------------------------------------------------
+    def action_set(self, v_pref: float) -> np.ndarray:
+        if v_pref not in self._actions:
+            self._actions[v_pref] = actions.holonomic_actions(v_pref)
+        return self._actions[v_pref]
+
+    def step_discount(self, dt: float, v_pref: float) -> float:
+        return self.value_config.gamma ** (dt * v_pref)
+
+    def act(self, observation, env) -> np.ndarray:
+        robot = observation["robot"]
+        candidates = self.action_set(float(robot[7]))
+        if np.hypot(robot[5] - robot[0], robot[6] - robot[1]) < robot[4]:
+            return candidates[0].copy()  # at the goal: stop
+        if self.exploring and self.rng.random() < self.epsilon:
+            return candidates[self.rng.integers(len(candidates))].copy()
+        pred = env.task.lookahead(env.physics, candidates)
+        values = self.value(pred.robot_states, pred.human_states, pred.human_mask)
+        q = pred.rewards + self.step_discount(env.control_timestep(), float(robot[7])) * values
+        return candidates[int(np.argmax(q))].copy()
+
+    def attention_weights(self) -> np.ndarray | None:
+        """SARL's attention weights (B, H) from the last network call, if the net has them."""
+        weights = getattr(self.net, "last_weights", None)
+        return None if weights is None else weights.numpy()
+
+    def config(self) -> dict:
+        return {"name": self.name, **dataclasses.asdict(self.value_config)}
+
+    # -- files ------------------------------------------------------------------------------
+    def checkpoint(self) -> dict:
+        """The policy as a dict of plain values and tensors (for `torch.save`)."""
+        return {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "name": self.name,
+                "config": dataclasses.asdict(self.value_config),
+                "state_dict": self.net.state_dict()}
+
+    def save(self, path) -> None:
+        from scr_mj.training.checkpoint import save_torch
+
+        save_torch(path, self.checkpoint())
+
+    @classmethod
+    def from_checkpoint(cls, data: dict, source: str = "<checkpoint>", name: str | None = None,
+                        seed: int = 0) -> ValuePolicy:
+        """Rebuilds a policy from `checkpoint()` data; clear errors name `source`."""
+        if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"{source}: not an scr_mj policy checkpoint")
+        if data.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"{source}: checkpoint version {data.get('version')!r}, "
+                             f"this scr_mj reads {CHECKPOINT_VERSION}")
+        try:
+            config = ValueConfig(**data["config"])
+        except (TypeError, KeyError) as error:
+            raise ValueError(f"{source}: bad policy configuration: {error}") from None
+        if name is not None and VALUE_POLICIES.get(name, config).kind != config.kind:
+            raise ValueError(f"{source}: holds a {config.kind!r} network, but policy {name!r} "
+                             f"needs {VALUE_POLICIES[name].kind!r}")
+        policy = cls(name or data.get("name", config.kind), config, seed=seed)
+        try:
+            policy.net.load_state_dict(data["state_dict"])
+        except (RuntimeError, KeyError) as error:
+            raise ValueError(f"{source}: weights do not fit a {config.kind!r} network with "
+                             f"{config.input_dim} inputs: {error}") from None
+        return policy
+
+    @classmethod
+    def load(cls, path, name: str | None = None, seed: int = 0) -> ValuePolicy:
+        """Loads a policy saved by `save` (or a training checkpoint holding one)."""
+        from scr_mj.training.checkpoint import load_torch
+
+        data = load_torch(path)
+        if isinstance(data, dict) and "policy" in data and "format" not in data:
+            data = data["policy"]  # a training checkpoint
+        return cls.from_checkpoint(data, source=str(path), name=name, seed=seed)
+
+
+def pretrained_path(name: str) -> Path:
+    return PRETRAINED_DIR / name / "policy.pt"
+
+
+def _factory(name: str):
+    def make(weights=None, seed: int = 0):
+        if weights is None:
+            weights = pretrained_path(name)
+            if not weights.is_file():
+                raise ValueError(f"no shipped weights for policy {name!r} ({weights}); train "
+                                 f"them with `scr-mj train --policy {name}` or pass --weights")
+        return ValuePolicy.load(weights, name=name, seed=seed)
+
+    make.learned = True
+    make.__name__ = name
+    return make
+
+
+for _name in VALUE_POLICIES:
+    register(_name)(_factory(_name))

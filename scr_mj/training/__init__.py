@@ -1,0 +1,1 @@
+"""Training: ORCA demonstrations, imitation, and TD value learning with a replay memory."""

@@ -1,0 +1,347 @@
+"""A training run: ORCA demonstrations -> imitation -> TD value learning, resumable.
+
+The run folder holds ``config.json``, ``checkpoint.pt`` (policy, target network, optimiser,
+generators, counters), ``memory.npz`` (the replay memory), ``log.csv`` (one row per imitation
+epoch and per RL episode), ``val.csv`` (validations) and, at the end, ``policy.pt``. Files are
+written atomically; a run killed at any moment resumes (``resume=True``) from its last
+checkpoint and loses at most one checkpoint interval.
+
+Schedule (SPEC 6 / 14): the ORCA robot (safety space 0.15) plays `il_episodes` train cases
+(0, 1, ...); successes and collisions are stored with their Monte-Carlo returns; `il_epochs`
+shuffled epochs of SGD (lr 0.01); the target network copies the result. Then `episodes` RL
+episodes on the next train cases: epsilon-greedy (0.5 -> 0.1 over 4000 episodes), transitions
+of non-timeout episodes stored, `batches_per_episode` SGD steps (lr 1e-3) on uniform batches,
+the target network updated every `target_update` episodes, validation on the val cases every
+`val_every` episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from scr_mj import atomic
+from scr_mj.evaluation import metrics, run_episode, run_episodes
+from scr_mj.evaluation.records import EpisodeRecord
+from scr_mj.policies import make_policy
+from scr_mj.policies.value import VALUE_POLICIES, ValuePolicy
+from scr_mj.tasks import load
+from scr_mj.training.checkpoint import load_torch, save_torch
+from scr_mj.training.config import TrainConfig
+from scr_mj.training.learner import ValueLearner
+from scr_mj.training.memory import ReplayMemory
+
+TRAIN_CHECKPOINT_FORMAT = "scr_mj.train"
+LOG_FIELDS = ("stage", "index", "epsilon", "outcome", "nav_time", "return", "loss",
+              "memory", "elapsed_s")
+VAL_FIELDS = ("episode", "success_rate", "collision_rate", "timeout_rate", "nav_time",
+              "avg_return", "discomfort_freq")
+
+
+def seed_everything(seed: int) -> None:
+    """The one seeding entry point: python, numpy's global generator and torch."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def transitions(records: list[EpisodeRecord], max_humans: int, gamma: float,
+                keep_timeouts: bool, imitation: bool) -> dict[str, np.ndarray]:
+    """Replay-memory arrays of the steps of `records` (timeouts dropped unless kept).
+
+    Imitation transitions carry their Monte-Carlo return as a fixed target; RL transitions
+    are flagged to bootstrap.
+    """
+    parts: dict[str, list] = {}
+    for r in records:
+        if r.outcome == "timeout" and not keep_timeouts:
+            continue
+        steps = r.num_steps
+        if steps == 0:
+            continue
+        humans = np.zeros((steps + 1, max_humans, 5), np.float32)
+        humans[:, :r.human_states.shape[1]] = r.human_states
+        mask = np.zeros((steps + 1, max_humans), bool)
+        mask[:, :r.human_states.shape[1]] = True
+        discount = gamma ** (r.dt * r.robot_v_pref)
+        done = np.zeros(steps, bool)
+        done[-1] = r.outcome in ("success", "collision")
+        returns = np.zeros(steps, np.float32)
+        acc = 0.0
+        for t in range(steps - 1, -1, -1):
+            acc = r.rewards[t] + discount * acc
+            returns[t] = acc
+        fields = dict(robot=r.robot_states[:-1], humans=humans[:-1], mask=mask[:-1],
+                      next_robot=r.robot_states[1:], next_humans=humans[1:],
+                      next_mask=mask[1:], reward=r.rewards, done=done,
+                      discount=np.full(steps, discount, np.float32),
+                      target=returns if imitation else np.zeros(steps, np.float32),
+                      bootstrap=np.full(steps, not imitation))
+        for k, v in fields.items():
+            parts.setdefault(k, []).append(np.asarray(v))
+    return {k: np.concatenate(v) for k, v in parts.items()}
+
+
+class TrainingRun:
+    """One training run in a folder (see the module docstring)."""
+
+    def __init__(self, config: TrainConfig, out_dir, progress: bool = True):
+        self.config = config
+        self.out = Path(out_dir)
+        self.progress = progress
+        c = config
+        base = VALUE_POLICIES[c.policy]
+        value_config = type(base)(**{**base.__dict__, "with_om": c.with_om or base.with_om})
+        seed_everything(c.seed)
+        torch.set_num_threads(c.torch_threads)
+        self.policy = ValuePolicy(c.policy, value_config, seed=c.seed + 1)
+        self.env = load(c.task, task_kwargs={**c.task_kwargs(), "phase": "train", "case": 0})
+        self.max_humans = self.env.task.max_humans
+        self.memory = ReplayMemory(c.capacity, self.max_humans, self.policy.features_np)
+        self.sample_rng = np.random.default_rng(c.seed + 2)
+        self.learner = ValueLearner(self.policy.net, self.memory, self.sample_rng,
+                                    c.batch_size)
+        self.stage = "il"  # il -> rl -> done
+        self.il_epoch = 0
+        self.episode = 0
+        self.start_time = time.time()
+        self.elapsed_before = 0.0
+
+    # -- files ------------------------------------------------------------------------------
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+    def _elapsed(self) -> float:
+        return self.elapsed_before + time.time() - self.start_time
+
+    def save_checkpoint(self) -> None:
+        self.memory.save(self.out / "memory.npz")
+        save_torch(self.checkpoint_path, {
+            "format": TRAIN_CHECKPOINT_FORMAT, "config": self.config.to_dict(),
+            "stage": self.stage, "il_epoch": self.il_epoch, "episode": self.episode,
+            "memory_size": len(self.memory), "elapsed_s": self._elapsed(),
+            "policy": self.policy.checkpoint(), "learner": self.learner.state_dict(),
+            "rng": {"explore": json.dumps(self.policy.rng.bit_generator.state),
+                    "sample": json.dumps(self.sample_rng.bit_generator.state),
+                    "torch": torch.get_rng_state(),
+                    "numpy": json.dumps(_np_global_state()),
+                    "python": json.dumps(random.getstate())},
+        })
+
+    def load_checkpoint(self) -> None:
+        path = self.checkpoint_path
+        data = load_torch(path)
+        if not isinstance(data, dict) or data.get("format") != TRAIN_CHECKPOINT_FORMAT:
+            raise ValueError(f"{path}: not an scr_mj training checkpoint")
+        if data["config"] != self.config.to_dict():
+            diff = {k: (v, data["config"].get(k)) for k, v in self.config.to_dict().items()
+                    if data["config"].get(k) != v}
+            raise ValueError(f"{path}: was written with other settings (now, then): {diff}")
+        policy = ValuePolicy.from_checkpoint(data["policy"], source=str(path),
+                                             name=self.config.policy)
+        self.policy.net.load_state_dict(policy.net.state_dict())
+        try:
+            self.learner.load_state_dict(data["learner"])
+        except (KeyError, RuntimeError, ValueError) as error:
+            raise ValueError(f"{path}: bad optimiser/target state: {error}") from None
+        memory_path = self.out / "memory.npz"
+        if memory_path.is_file():
+            self.memory.load(memory_path)
+            if len(self.memory) != data["memory_size"]:
+                raise ValueError(f"{memory_path}: holds {len(self.memory)} transitions, the "
+                                 f"checkpoint expects {data['memory_size']}")
+        elif data["memory_size"]:
+            # A checkpoint carried without its memory (e.g. committed to the repository):
+            # training goes on with an empty memory that refills from the next episodes.
+            print(f"note: {memory_path} missing; continuing with an empty replay memory")
+        self.stage, self.il_epoch, self.episode = data["stage"], data["il_epoch"], data["episode"]
+        self.elapsed_before = data.get("elapsed_s", 0.0)
+        self.start_time = time.time()
+        rng = data["rng"]
+        self.policy.rng.bit_generator.state = json.loads(rng["explore"])
+        self.sample_rng.bit_generator.state = json.loads(rng["sample"])
+        torch.set_rng_state(rng["torch"])
+        _set_np_global_state(json.loads(rng["numpy"]))
+        random.setstate(_tuplify(json.loads(rng["python"])))
+        self._truncate_log()
+
+    def _truncate_log(self) -> None:
+        """Drops log rows written after the checkpoint (they will be written again)."""
+        path = self.out / "log.csv"
+        if not path.is_file():
+            return
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        keep = [r for r in rows if (r["stage"] == "il" and int(r["index"]) < self.il_epoch)
+                or (r["stage"] == "rl" and int(r["index"]) < self.episode)]
+        self._write_csv(path, LOG_FIELDS, keep)
+        val = self.out / "val.csv"
+        if val.is_file():
+            with open(val, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= self.episode]
+            self._write_csv(val, VAL_FIELDS, rows)
+
+    @staticmethod
+    def _write_csv(path, fields, rows) -> None:
+        import io
+
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic.write_text(path, buffer.getvalue())
+
+    def _append(self, name: str, fields, row: dict) -> None:
+        path = self.out / name
+        new = not path.is_file()
+        with open(path, "a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+
+    # -- stages -----------------------------------------------------------------------------
+    def _demonstrations(self) -> None:
+        c = self.config
+        demonstrator = make_policy("orca", safety_space=c.il_safety_space)
+        records = run_episodes(c.task, demonstrator, range(c.il_episodes),
+                               task_kwargs={**c.task_kwargs(), "phase": "train"},
+                               workers=c.workers, human_time=False, progress=self.progress)
+        self.memory.push(**transitions(records, self.max_humans, self.policy.value_config.gamma,
+                                       c.keep_timeouts, imitation=True))
+        outcomes = [r.outcome for r in records]
+        print(f"demonstrations: {len(records)} episodes, {outcomes.count('success')} "
+              f"successes, {len(self.memory)} transitions")
+
+    def _imitation(self) -> None:
+        c = self.config
+        if self.il_epoch == 0 and len(self.memory) == 0 and c.il_episodes:
+            self._demonstrations()
+        if self.il_epoch < c.il_epochs and len(self.memory):
+            self.learner.set_learning_rate(c.il_lr)
+        bar = tqdm(total=c.il_epochs, initial=self.il_epoch, disable=not self.progress,
+                   desc="imitation", unit="epoch")
+        while self.il_epoch < c.il_epochs and len(self.memory):
+            loss = self.learner.epoch()
+            self._append("log.csv", LOG_FIELDS, dict(
+                stage="il", index=self.il_epoch, epsilon="", outcome="", nav_time="",
+                **{"return": ""}, loss=loss, memory=len(self.memory),
+                elapsed_s=round(self._elapsed(), 2)))
+            self.il_epoch += 1
+            bar.update()
+            self.save_checkpoint()
+        bar.close()
+        self.learner.update_target()
+        self.stage = "rl"
+        self.save_checkpoint()
+
+    def _rl(self) -> None:
+        c = self.config
+        if self._fresh_rl_optimizer():
+            self.learner.set_learning_rate(c.rl_lr)
+        bar = tqdm(total=c.episodes, initial=self.episode, disable=not self.progress,
+                   desc="rl", unit="episode")
+        while self.episode < c.episodes:
+            epsilon = c.epsilon(self.episode)
+            self.policy.epsilon, self.policy.exploring = epsilon, True
+            record = run_episode(self.env, self.policy, case=c.il_episodes + self.episode,
+                                 human_time=False)
+            self.policy.exploring = False
+            arrays = transitions([record], self.max_humans, self.policy.value_config.gamma,
+                                 c.keep_timeouts, imitation=False)
+            if arrays:
+                if c.td_targets == "frozen":
+                    arrays = self._freeze_targets(arrays)
+                self.memory.push(**arrays)
+            loss = self.learner.optimize(c.batches_per_episode) if len(self.memory) else np.nan
+            self.episode += 1
+            if self.episode % c.target_update == 0:
+                self.learner.update_target()
+            self._append("log.csv", LOG_FIELDS, dict(
+                stage="rl", index=self.episode - 1, epsilon=round(epsilon, 4),
+                outcome=record.outcome, nav_time=record.nav_time,
+                **{"return": round(metrics.discounted_return(record), 5)}, loss=loss,
+                memory=len(self.memory), elapsed_s=round(self._elapsed(), 2)))
+            if c.val_every and self.episode % c.val_every == 0:
+                self.validate()
+            if self.episode % c.checkpoint_every == 0 or self.episode == c.episodes:
+                self.save_checkpoint()
+            bar.update()
+        bar.close()
+
+    def _fresh_rl_optimizer(self) -> bool:
+        opt = self.learner.optimizer
+        return opt is None or opt.param_groups[0]["lr"] != self.config.rl_lr
+
+    def _freeze_targets(self, arrays):
+        """CrowdNav's TD targets: r + discount * V_target(s') computed now, stored fixed."""
+        x, m = self.policy.features(arrays["next_robot"], arrays["next_humans"],
+                                    arrays["next_mask"])
+        with torch.no_grad():
+            v = self.learner.target_net(x, m).numpy()
+        arrays = dict(arrays)
+        arrays["target"] = (arrays["reward"] + arrays["discount"] * v * ~arrays["done"]).astype(
+            np.float32)
+        arrays["bootstrap"] = np.zeros_like(arrays["bootstrap"])
+        return arrays
+
+    def validate(self) -> dict:
+        c = self.config
+        records = run_episodes(c.task, self.policy, range(c.val_episodes),
+                               task_kwargs={**c.task_kwargs(), "phase": "val"},
+                               workers=c.workers, human_time=False)
+        s = metrics.summarize(records, n_boot=1)
+        row = {"episode": self.episode, **{k: round(s[k]["mean"], 4)
+                                           if s[k]["mean"] == s[k]["mean"] else ""
+                                           for k in VAL_FIELDS[1:]}}
+        self._append("val.csv", VAL_FIELDS, row)
+        return row
+
+    def run(self, resume: bool = False) -> ValuePolicy:
+        self.out.mkdir(parents=True, exist_ok=True)
+        config_path = self.out / "config.json"
+        if self.checkpoint_path.is_file():
+            if not resume:
+                raise ValueError(f"{self.out} already holds a run; pass --resume to continue it "
+                                 "or choose another --out")
+            self.load_checkpoint()
+            print(f"resumed at stage {self.stage}, imitation epoch {self.il_epoch}, "
+                  f"RL episode {self.episode}")
+        elif resume and (self.out / "log.csv").is_file():
+            raise ValueError(f"{self.checkpoint_path} is missing: nothing to resume")
+        self.config.save(config_path)
+        if self.stage == "il":
+            self._imitation()
+        if self.stage == "rl":
+            self._rl()
+            self.stage = "done"
+            self.save_checkpoint()
+        self.policy.save(self.out / "policy.pt")
+        return self.policy
+
+
+def _np_global_state():
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    return [name, keys.tolist(), int(pos), int(has_gauss), float(cached)]
+
+
+def _set_np_global_state(state):
+    name, keys, pos, has_gauss, cached = state
+    np.random.set_state((name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
+
+
+def _tuplify(value):
+    return tuple(_tuplify(v) for v in value) if isinstance(value, list) else value
+
+
+def train(config: TrainConfig, out_dir, resume: bool = False, progress: bool = True):
+    """Runs (or resumes) a training run; returns the trained policy."""
+    return TrainingRun(config, out_dir, progress=progress).run(resume=resume)
