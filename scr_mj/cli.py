@@ -117,6 +117,52 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    """Trains a value-based policy: ORCA imitation, then TD learning (resumable)."""
+    import dataclasses
+    from pathlib import Path
+
+    from scr_mj.training.config import TrainConfig
+    from scr_mj.training.run import train
+
+    settings = TrainConfig.from_file(args.config).to_dict() if args.config else {}
+    # An existing run's own config is the base when resuming without --config.
+    saved = Path(args.out) / "config.json"
+    if args.resume and not args.config and saved.is_file():
+        settings = TrainConfig.from_file(saved).to_dict()
+    overrides = {
+        "policy": args.policy, "seed": args.seed, "il_episodes": args.il_episodes,
+        "il_epochs": args.il_epochs, "episodes": args.episodes, "dynamics": args.dynamics,
+        "workers": args.workers, "torch_threads": args.torch_threads,
+        "robot_visible": False if args.invisible else None,
+    }
+    settings.update({k: v for k, v in overrides.items() if v is not None})
+    if args.policy != settings.get("policy", args.policy):
+        raise ValueError(f"--policy {args.policy} differs from the config's "
+                         f"{settings['policy']!r}")
+    config = TrainConfig.from_dict(settings)
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out!r} exists and is not a folder")
+    print("training", json_dumps(dataclasses.asdict(config)))
+    train(config, args.out, resume=args.resume, progress=not args.quiet)
+    print(f"done: {Path(args.out) / 'policy.pt'}")
+    return 0
+
+
+def json_dumps(data) -> str:
+    import json
+
+    return json.dumps(data, sort_keys=True)
+
+
+def cmd_plot(args) -> int:
+    """Draws a run's training curves (success, collision, time, return) as PNG."""
+    from scr_mj.training.plot import plot_run
+
+    print(f"wrote {plot_run(args.run_dir, args.out, window=args.window)}")
+    return 0
+
+
 def cmd_tasks(args) -> int:
     """Lists the registered tasks with their tags."""
     from scr_mj.tasks import SUITE
@@ -168,6 +214,28 @@ def build_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help=cmd_compare.__doc__)
     compare.add_argument("results", nargs="+", help="result JSON files of scr-mj evaluate")
     compare.set_defaults(func=cmd_compare)
+
+    train = sub.add_parser("train", help=cmd_train.__doc__)
+    train.add_argument("--policy", required=True, choices=("cadrl", "lstm_rl", "sarl", "ib"))
+    train.add_argument("--out", required=True, help="run folder (checkpoints, logs, weights)")
+    train.add_argument("--seed", type=int)
+    train.add_argument("--config", help="TOML or JSON file of TrainConfig settings")
+    train.add_argument("--il-episodes", type=int, help="ORCA demonstration episodes")
+    train.add_argument("--il-epochs", type=int, help="imitation epochs")
+    train.add_argument("--episodes", type=int, help="RL training episodes")
+    train.add_argument("--dynamics", choices=DYNAMICS_MODES)
+    train.add_argument("--invisible", action="store_true", help="humans do not see the robot")
+    train.add_argument("--workers", type=int, help="processes for demonstrations/validation")
+    train.add_argument("--torch-threads", type=int)
+    train.add_argument("--resume", action="store_true", help="continue the run in --out")
+    train.add_argument("--quiet", action="store_true", help="no progress bars")
+    train.set_defaults(func=cmd_train)
+
+    plot = sub.add_parser("plot", help=cmd_plot.__doc__)
+    plot.add_argument("run_dir")
+    plot.add_argument("--out", help="PNG path (default RUN_DIR/curves.png)")
+    plot.add_argument("--window", type=int, default=200, help="running-mean window")
+    plot.set_defaults(func=cmd_plot)
 
     tasks = sub.add_parser("tasks", help=cmd_tasks.__doc__)
     tasks.set_defaults(func=cmd_tasks)

@@ -71,6 +71,11 @@ class SarlNet(nn.Module):
 
     The softmax subtracts the maximum and masks absent humans (the fork masked scores that
     were exactly 0 and did not subtract the maximum, SPEC 12.14).
+
+    Two exact rearrangements save a fifth of the arithmetic (the parameters are the same):
+    the score network's first layer acts on [e_i, mean e] as W_e e_i + W_g mean_e, the second
+    term computed once per sample; and the last (linear) layer of mlp2 commutes with the
+    weighted sum: sum_i w_i (W h_i + b) = W (sum_i w_i h_i) + (sum_i w_i) b.
     """
 
     def __init__(self, input_dim: int = 13):
@@ -85,12 +90,18 @@ class SarlNet(nn.Module):
         e = self.mlp1(x)  # (B, H, 100)
         m = mask[..., None].to(e.dtype)
         count = m.sum(dim=1).clamp(min=1.0)
-        global_e = (e * m).sum(dim=1, keepdim=True) / count[:, None]  # (B, 1, 100)
-        scores = self.attention(torch.cat([e, global_e.expand_as(e)], dim=-1)).squeeze(-1)
+        global_e = (e * m).sum(dim=1) / count  # (B, 100)
+        first = self.attention[0]
+        w_e, w_g = first.weight[:, :100], first.weight[:, 100:]
+        hidden = torch.relu(e @ w_e.T + (global_e @ w_g.T + first.bias)[:, None])
+        scores = self.attention[2:](hidden).squeeze(-1)
         scores = scores.masked_fill(~mask, float("-inf"))
         weights = torch.softmax(scores, dim=1).nan_to_num(0.0)  # no human: all weights 0
         self.last_weights = weights.detach()
-        crowd = torch.einsum("bh,bhf->bf", weights, self.mlp2(e))
+        h = self.mlp2[:-1](e)  # all of mlp2 but its last linear layer
+        last = self.mlp2[-1]
+        crowd = (torch.einsum("bh,bhf->bf", weights, h) @ last.weight.T
+                 + weights.sum(dim=1, keepdim=True) * last.bias)
         return self.mlp3(torch.cat([x[:, 0, :SELF_FEATURES], crowd], dim=1)).squeeze(-1)
 
 

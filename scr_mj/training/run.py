@@ -39,6 +39,9 @@ from scr_mj.training.learner import ValueLearner
 from scr_mj.training.memory import ReplayMemory
 
 TRAIN_CHECKPOINT_FORMAT = "scr_mj.train"
+#: Settings a resumed run may change (e.g. to train for more episodes).
+RESUMABLE_CHANGES = frozenset({"episodes", "workers", "torch_threads", "checkpoint_every",
+                               "val_every", "val_episodes"})
 LOG_FIELDS = ("stage", "index", "epsilon", "outcome", "nav_time", "return", "loss",
               "memory", "elapsed_s")
 VAL_FIELDS = ("episode", "success_rate", "collision_rate", "timeout_rate", "nav_time",
@@ -141,9 +144,9 @@ class TrainingRun:
         data = load_torch(path)
         if not isinstance(data, dict) or data.get("format") != TRAIN_CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an scr_mj training checkpoint")
-        if data["config"] != self.config.to_dict():
-            diff = {k: (v, data["config"].get(k)) for k, v in self.config.to_dict().items()
-                    if data["config"].get(k) != v}
+        diff = {k: (v, data["config"].get(k)) for k, v in self.config.to_dict().items()
+                if data["config"].get(k) != v and k not in RESUMABLE_CHANGES}
+        if diff:
             raise ValueError(f"{path}: was written with other settings (now, then): {diff}")
         policy = ValuePolicy.from_checkpoint(data["policy"], source=str(path),
                                              name=self.config.policy)
@@ -313,6 +316,8 @@ class TrainingRun:
                 raise ValueError(f"{self.out} already holds a run; pass --resume to continue it "
                                  "or choose another --out")
             self.load_checkpoint()
+            if self.stage == "done" and self.episode < self.config.episodes:
+                self.stage = "rl"  # more episodes asked for: go on
             print(f"resumed at stage {self.stage}, imitation epoch {self.il_epoch}, "
                   f"RL episode {self.episode}")
         elif resume and (self.out / "log.csv").is_file():

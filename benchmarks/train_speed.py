@@ -1,0 +1,115 @@
+"""Training speed of the value-based policies on this machine.
+
+Prints, for each policy: the greedy decision time (81-candidate look-ahead, one batched network
+call), the time of one RL training episode (1 sampled episode + 100 batches of 100, median over
+episodes), the GFLOP/s a training batch achieves (forward + backward matrix FLOPs counted by
+torch's FlopCounterMode) beside the GFLOP/s of a large matrix product in the same process, and
+the projected time of the full default schedule (3000 demonstrations, 50 imitation epochs,
+10,000 RL episodes).
+
+    python benchmarks/train_speed.py [--policies sarl,cadrl,lstm_rl] [--episodes 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from scr_mj.evaluation import run_episode
+from scr_mj.training.config import TrainConfig
+from scr_mj.training.run import TrainingRun, transitions
+
+
+def matmul_gflops(threads: int, n: int = 2048, reps: int = 10) -> float:
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    start = time.perf_counter()
+    for _ in range(reps):
+        a @ b
+    return 2 * n**3 * reps / (time.perf_counter() - start) / 1e9
+
+
+def batch_flops(run: TrainingRun) -> float:
+    """Matrix FLOPs of one training step (forward and backward)."""
+    idx = run.memory.sample(run.config.batch_size, run.sample_rng)
+    with FlopCounterMode(display=False) as counter:
+        run.learner.step(idx)
+    return float(counter.get_total_flops())
+
+
+def measure(policy: str, episodes: int, threads: int, demos: int) -> dict:
+    config = TrainConfig(policy=policy, il_episodes=demos, il_epochs=1, episodes=0,
+                         val_every=0, torch_threads=threads, workers=2)
+    with tempfile.TemporaryDirectory() as tmp:
+        run = TrainingRun(config, tmp, progress=False)
+        start = time.perf_counter()
+        run._demonstrations()
+        demo_time = (time.perf_counter() - start) / demos
+        start = time.perf_counter()
+        run.learner.set_learning_rate(config.il_lr)
+        run.learner.epoch()
+        epoch_time = (time.perf_counter() - start) / len(run.memory)  # per transition
+        run.learner.set_learning_rate(config.rl_lr)
+        torch.set_num_threads(threads)
+        # Greedy decisions on a fresh episode.
+        env = run.env
+        env.task.set_next_case(10_000)
+        timestep = env.reset()
+        run.policy.act(timestep.observation, env)
+        start = time.perf_counter()
+        for _ in range(200):
+            run.policy.act(timestep.observation, env)
+        decision = (time.perf_counter() - start) / 200
+        # RL episodes exactly as the training loop runs them.
+        times, steps = [], []
+        run.policy.exploring, run.policy.epsilon = True, 0.3
+        for k in range(episodes):
+            start = time.perf_counter()
+            record = run_episode(env, run.policy, case=20_000 + k, human_time=False)
+            arrays = transitions([record], run.max_humans, 0.9, False, imitation=False)
+            if arrays:
+                run.memory.push(**arrays)
+            run.learner.optimize(config.batches_per_episode)
+            times.append(time.perf_counter() - start)
+            steps.append(record.num_steps)
+        start = time.perf_counter()
+        run.learner.optimize(config.batches_per_episode)
+        batch_time = (time.perf_counter() - start) / config.batches_per_episode
+        flops = batch_flops(run)
+    episode = float(np.median(times))
+    full = (demo_time * 3000 + epoch_time * 50 * 3000 * 45 + episode * 10_000) / 60
+    return dict(decision_ms=decision * 1e3, episode_s=episode, steps=float(np.mean(steps)),
+                batch_ms=batch_time * 1e3, gflop=flops / 1e9, gflops=flops / batch_time / 1e9,
+                full_min=full)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policies", default="sarl,cadrl,lstm_rl")
+    parser.add_argument("--episodes", type=int, default=30, help="RL episodes measured")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: "
+                        "the training default, TrainConfig.torch_threads)")
+    parser.add_argument("--demos", type=int, default=60, help="demonstrations measured")
+    args = parser.parse_args()
+    threads = args.threads or TrainConfig().torch_threads
+    peak1, peak2 = matmul_gflops(1), matmul_gflops(2)
+    print(f"matrix product 2048^2: {peak1:.1f} GFLOP/s on 1 thread, {peak2:.1f} on 2")
+    print(f"torch threads for training: {threads}")
+    print(f"{'policy':<8} {'decision':>9} {'RL episode':>11} {'steps':>6} {'batch':>8} "
+          f"{'GFLOP/batch':>12} {'GFLOP/s':>8} {'full schedule':>14}")
+    for policy in args.policies.split(","):
+        r = measure(policy, args.episodes, threads, args.demos)
+        print(f"{policy:<8} {r['decision_ms']:>7.2f}ms {r['episode_s']:>10.3f}s "
+              f"{r['steps']:>6.1f} {r['batch_ms']:>6.2f}ms {r['gflop']:>12.3f} "
+              f"{r['gflops']:>8.1f} {r['full_min']:>11.0f} min")
+    print("targets (SARL): decision <= 2 ms, RL episode <= 0.4 s, full schedule <= 75 min")
+
+
+if __name__ == "__main__":
+    main()
