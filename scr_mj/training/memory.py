@@ -69,11 +69,13 @@ class ReplayMemory:
         missing = set(RAW_FIELDS) - set(arrays)
         if missing:
             raise ValueError(f"push needs {sorted(missing)}")
+        # Stored precision first: features of a reloaded memory must equal the originals.
+        arrays = {k: np.asarray(arrays[k], dtype=getattr(self, k).dtype) for k in RAW_FIELDS}
         count = len(arrays["reward"])
         if count == 0:
             return
         if count > self.capacity:  # only the newest fit
-            arrays = {k: np.asarray(v)[-self.capacity:] for k, v in arrays.items()}
+            arrays = {k: v[-self.capacity:] for k, v in arrays.items()}
             count = self.capacity
         features, feature_mask = self.featurize(arrays["robot"], arrays["humans"],
                                                 arrays["mask"])

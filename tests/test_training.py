@@ -1,0 +1,207 @@
+"""Value networks, value policies, the replay memory and training runs."""
+
+import numpy as np
+import pytest
+import torch
+
+from scr_mj.networks import CadrlNet, LstmRlNet, SarlNet, build_network
+from scr_mj.policies import ValueConfig, ValuePolicy, make_policy
+from scr_mj.tasks import load
+from scr_mj.training.checkpoint import save_torch
+from scr_mj.training.config import TrainConfig
+from scr_mj.training.memory import ReplayMemory
+from scr_mj.training.run import train
+
+TINY = dict(il_episodes=6, il_epochs=2, episodes=4, batches_per_episode=3, batch_size=16,
+            val_every=0, checkpoint_every=2, target_update=2, workers=1, capacity=2000)
+
+
+@pytest.mark.parametrize("net_class", [CadrlNet, LstmRlNet, SarlNet])
+def test_absent_humans_do_not_change_the_value(net_class):
+    torch.manual_seed(0)
+    net = net_class(13)
+    x = torch.randn(4, 5, 13)
+    mask = torch.ones(4, 5, dtype=torch.bool)
+    mask[:, 3:] = False
+    v = net(x, mask)
+    x2 = x.clone()
+    x2[:, 3:] = torch.randn(4, 2, 13) * 10  # garbage in the absent rows
+    torch.testing.assert_close(net(x2, mask), v)
+    assert v.shape == (4,)
+
+
+def test_sarl_rearranged_forward_equals_the_textbook_one():
+    torch.manual_seed(1)
+    net = SarlNet(61)
+    x = torch.randn(8, 5, 61)
+    mask = torch.rand(8, 5) > 0.3
+    mask[:, 0] = True
+    e = net.mlp1(x)
+    m = mask[..., None].float()
+    g = (e * m).sum(1, keepdim=True) / m.sum(1)[:, None]
+    scores = net.attention(torch.cat([e, g.expand_as(e)], -1)).squeeze(-1)
+    w = torch.softmax(scores.masked_fill(~mask, float("-inf")), 1)
+    crowd = torch.einsum("bh,bhf->bf", w, net.mlp2(e))
+    naive = net.mlp3(torch.cat([x[:, 0, :6], crowd], 1)).squeeze(-1)
+    torch.testing.assert_close(net(x, mask), naive, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(net.last_weights, w)
+
+
+def test_cadrl_is_the_minimum_over_humans():
+    torch.manual_seed(2)
+    net = CadrlNet(13)
+    x = torch.randn(3, 4, 13)
+    mask = torch.ones(3, 4, dtype=torch.bool)
+    per_human = torch.stack([net(x[:, i:i + 1], mask[:, i:i + 1]) for i in range(4)], 1)
+    torch.testing.assert_close(net(x, mask), per_human.min(1).values)
+
+
+def test_value_policy_acts_from_the_81_actions_and_stops_at_goal():
+    torch.manual_seed(0)
+    policy = ValuePolicy("sarl", ValueConfig("sarl"))
+    env = load("circle_crossing", task_kwargs={"phase": "test", "case": 0})
+    obs = env.reset().observation
+    action = policy.act(obs, env)
+    candidates = policy.action_set(1.0)
+    assert any(np.array_equal(action, c) for c in candidates)
+    # Greedy choice = the first maximum of r + gamma * V over the look-ahead.
+    pred = env.task.lookahead(env.physics, candidates)
+    q = pred.rewards + 0.9 ** 0.25 * policy.value(pred.robot_states, pred.human_states,
+                                                  pred.human_mask)
+    np.testing.assert_array_equal(action, candidates[np.argmax(q)])
+    at_goal = dict(obs)
+    at_goal["robot"] = obs["robot"].copy()
+    at_goal["robot"][0:2] = obs["robot"][5:7] - [0.0, 0.1]
+    np.testing.assert_array_equal(policy.act(at_goal, env), [0.0, 0.0])
+
+
+def test_exploration_uses_the_policys_own_generator():
+    policy = ValuePolicy("sarl", ValueConfig("sarl"), seed=3)
+    policy.exploring, policy.epsilon = True, 1.0
+    env = load("circle_crossing", task_kwargs={"phase": "test", "case": 0})
+    obs = env.reset().observation
+    state = np.random.get_state()
+    picks = [policy.act(obs, env) for _ in range(5)]
+    assert np.random.get_state()[1].tolist() == state[1].tolist()  # global RNG untouched
+    again = ValuePolicy("sarl", ValueConfig("sarl"), seed=3)
+    again.exploring, again.epsilon = True, 1.0
+    np.testing.assert_array_equal(picks, [again.act(obs, env) for _ in range(5)])
+
+
+def test_memory_is_circular_and_round_trips(tmp_path):
+    def featurize(robot, humans, mask):
+        return np.asarray(humans, np.float32)[..., :3], np.asarray(mask)
+
+    memory = ReplayMemory(5, 2, featurize)
+    rows = {k: np.zeros((7, *s)) for k, s in
+            {"robot": (9,), "humans": (2, 5), "next_robot": (9,), "next_humans": (2, 5)}.items()}
+    rows["humans"][:, 0, 0] = np.arange(7)
+    batch = dict(rows, mask=np.ones((7, 2), bool), next_mask=np.ones((7, 2), bool),
+                 reward=np.arange(7.0), done=np.zeros(7, bool), discount=np.full(7, 0.97),
+                 target=np.zeros(7), bootstrap=np.ones(7, bool))
+    memory.push(**{k: v[:4] for k, v in batch.items()})
+    memory.push(**{k: v[4:] for k, v in batch.items()})
+    assert len(memory) == 5
+    assert sorted(memory.reward.tolist()) == [2, 3, 4, 5, 6]  # the oldest two overwritten
+    memory.save(tmp_path / "m.npz")
+    again = ReplayMemory(5, 2, featurize)
+    again.load(tmp_path / "m.npz")
+    np.testing.assert_array_equal(again.reward, memory.reward)
+    np.testing.assert_array_equal(again.features, memory.features)
+    assert (again.size, again.position) == (memory.size, memory.position)
+    with pytest.raises(ValueError, match="capacity"):
+        ReplayMemory(6, 2, featurize).load(tmp_path / "m.npz")
+
+
+def _weights(policy):
+    return {k: v.clone() for k, v in policy.net.state_dict().items()}
+
+
+def test_same_seed_gives_identical_weights(tmp_path):
+    a = train(TrainConfig(policy="sarl", seed=5, **TINY), tmp_path / "a", progress=False)
+    b = train(TrainConfig(policy="sarl", seed=5, **TINY), tmp_path / "b", progress=False)
+    c = train(TrainConfig(policy="sarl", seed=6, **TINY), tmp_path / "c", progress=False)
+    wa, wb, wc = _weights(a), _weights(b), _weights(c)
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert not all(torch.equal(wa[k], wc[k]) for k in wa)
+    for name in ("config.json", "checkpoint.pt", "memory.npz", "log.csv", "policy.pt"):
+        assert (tmp_path / "a" / name).is_file()
+
+
+def test_resumed_run_equals_an_uninterrupted_one(tmp_path):
+    full = train(TrainConfig(policy="lstm_rl", seed=1, **TINY), tmp_path / "full",
+                 progress=False)
+    # A run stopped after 2 RL episodes (its last checkpoint), then resumed to 4.
+    part = dict(TINY, episodes=2)
+    train(TrainConfig(policy="lstm_rl", seed=1, **part), tmp_path / "cut", progress=False)
+    resumed = train(TrainConfig(policy="lstm_rl", seed=1, **TINY), tmp_path / "cut",
+                    resume=True, progress=False)
+    wf, wr = _weights(full), _weights(resumed)
+    diffs = {k: float((wf[k] - wr[k]).abs().max()) for k in wf}
+    assert all(d == 0.0 for d in diffs.values()), diffs
+    def rows(name):  # the log without its wall-clock column
+        lines = (tmp_path / name / "log.csv").read_text().splitlines()
+        return [line.rsplit(",", 1)[0] for line in lines]
+
+    assert rows("cut") == rows("full")
+    assert len(rows("cut")) == 1 + TINY["il_epochs"] + TINY["episodes"]
+
+
+def test_existing_run_needs_resume_and_same_settings(tmp_path):
+    train(TrainConfig(policy="cadrl", **TINY), tmp_path / "r", progress=False)
+    with pytest.raises(ValueError, match="--resume"):
+        train(TrainConfig(policy="cadrl", **TINY), tmp_path / "r", progress=False)
+    with pytest.raises(ValueError, match="il_lr"):
+        train(TrainConfig(policy="cadrl", **dict(TINY, il_lr=0.5)), tmp_path / "r",
+              resume=True, progress=False)
+
+
+def test_corrupt_or_mismatched_checkpoints_are_named(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ValueError, match="bad.pt.*corrupt"):
+        make_policy("sarl", weights=str(bad))
+    empty = tmp_path / "empty.pt"
+    empty.write_bytes(b"")
+    with pytest.raises(ValueError, match="empty"):
+        make_policy("sarl", weights=str(empty))
+    with pytest.raises(ValueError, match="does not exist"):
+        make_policy("sarl", weights=str(tmp_path / "missing.pt"))
+    cadrl = tmp_path / "cadrl.pt"
+    ValuePolicy("cadrl", ValueConfig("cadrl")).save(cadrl)
+    with pytest.raises(ValueError, match="cadrl.pt.*'cadrl' network.*'sarl'"):
+        make_policy("sarl", weights=str(cadrl))
+    wrong = tmp_path / "wrong.pt"
+    data = ValuePolicy("sarl", ValueConfig("sarl")).checkpoint()
+    data["config"]["with_om"] = True  # 61 inputs declared, 13-input weights
+    save_torch(wrong, data)
+    with pytest.raises(ValueError, match="wrong.pt.*do not fit"):
+        make_policy("sarl", weights=str(wrong))
+    other = tmp_path / "other.pt"
+    save_torch(other, {"format": "something else"})
+    with pytest.raises(ValueError, match="not an scr_mj policy"):
+        make_policy("sarl", weights=str(other))
+
+
+def test_saved_policy_round_trips(tmp_path):
+    policy = ValuePolicy("sarl", ValueConfig("sarl", with_om=True))
+    policy.save(tmp_path / "p.pt")
+    loaded = make_policy("sarl", weights=str(tmp_path / "p.pt"))
+    assert loaded.value_config == policy.value_config
+    x = torch.randn(2, 5, 61)
+    m = torch.ones(2, 5, dtype=torch.bool)
+    torch.testing.assert_close(loaded.net(x, m), policy.net(x, m))
+
+
+def test_bad_training_settings_are_named():
+    with pytest.raises(ValueError, match="policy"):
+        TrainConfig(policy="dqn")
+    with pytest.raises(ValueError, match="batch_size"):
+        TrainConfig(batch_size=0)
+    with pytest.raises(ValueError, match="td_targets"):
+        TrainConfig(td_targets="lazy")
+    with pytest.raises(ValueError, match="unknown"):
+        TrainConfig.from_dict({"learning_rate": 1.0})
+    assert TrainConfig(policy="cadrl").human_num == 1
+    assert TrainConfig(policy="ib").robot_visible is False
+    assert build_network("sarl", 13).mlp1[0].in_features == 13
