@@ -124,8 +124,9 @@ def test_same_seed_gives_identical_weights(tmp_path):
     wa, wb, wc = _weights(a), _weights(b), _weights(c)
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
     assert not all(torch.equal(wa[k], wc[k]) for k in wa)
-    for name in ("config.json", "checkpoint.pt", "memory.npz", "log.csv", "policy.pt"):
+    for name in ("config.json", "checkpoint.pt", "log.csv", "policy.pt"):
         assert (tmp_path / "a" / name).is_file()
+    assert len(list((tmp_path / "a").glob("memory_*.npz"))) == 1
 
 
 def test_resumed_run_equals_an_uninterrupted_one(tmp_path):

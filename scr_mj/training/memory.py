@@ -60,6 +60,7 @@ class ReplayMemory:
         self.next_feature_mask = np.zeros((n, h), bool)
         self.size = 0
         self.position = 0
+        self.pushes = 0  # counts pushes, so a saver can skip an unchanged memory
 
     def __len__(self) -> int:
         return self.size
@@ -94,6 +95,7 @@ class ReplayMemory:
         self.next_feature_mask[idx] = next_feature_mask
         self.position = int((self.position + count) % self.capacity)
         self.size = int(min(self.size + count, self.capacity))
+        self.pushes += 1
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         """Indices of `batch_size` transitions drawn uniformly (with replacement)."""

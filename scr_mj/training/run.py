@@ -1,7 +1,7 @@
 """A training run: ORCA demonstrations -> imitation -> TD value learning, resumable.
 
 The run folder holds ``config.json``, ``checkpoint.pt`` (policy, target network, optimiser,
-generators, counters), ``memory.npz`` (the replay memory), ``log.csv`` (one row per imitation
+generators, counters), ``memory_<pushes>.npz`` (the replay memory the checkpoint names), ``log.csv`` (one row per imitation
 epoch and per RL episode), ``val.csv`` (validations) and, at the end, ``policy.pt``. Files are
 written atomically; a run killed at any moment resumes (``resume=True``) from its last
 checkpoint and loses at most one checkpoint interval.
@@ -125,12 +125,21 @@ class TrainingRun:
     def _elapsed(self) -> float:
         return self.elapsed_before + time.time() - self.start_time
 
+    def _memory_path(self, pushes: int) -> Path:
+        return self.out / f"memory_{pushes:08d}.npz"
+
     def save_checkpoint(self) -> None:
-        self.memory.save(self.out / "memory.npz")
+        # The memory goes to a file named by its push count, written before the checkpoint
+        # that names it, so a run killed between the two still pairs them correctly; the
+        # memory is unchanged during imitation epochs and is then not written again.
+        memory_path = self._memory_path(self.memory.pushes)
+        if not memory_path.is_file():
+            self.memory.save(memory_path)
         save_torch(self.checkpoint_path, {
             "format": TRAIN_CHECKPOINT_FORMAT, "config": self.config.to_dict(),
             "stage": self.stage, "il_epoch": self.il_epoch, "episode": self.episode,
-            "memory_size": len(self.memory), "elapsed_s": self._elapsed(),
+            "memory_size": len(self.memory), "memory_file": memory_path.name,
+            "elapsed_s": self._elapsed(),
             "policy": self.policy.checkpoint(), "learner": self.learner.state_dict(),
             "rng": {"explore": json.dumps(self.policy.rng.bit_generator.state),
                     "sample": json.dumps(self.sample_rng.bit_generator.state),
@@ -138,6 +147,9 @@ class TrainingRun:
                     "numpy": json.dumps(_np_global_state()),
                     "python": json.dumps(random.getstate())},
         })
+        for old in self.out.glob("memory_*.npz"):
+            if old != memory_path:
+                old.unlink()
 
     def load_checkpoint(self) -> None:
         path = self.checkpoint_path
@@ -155,9 +167,10 @@ class TrainingRun:
             self.learner.load_state_dict(data["learner"])
         except (KeyError, RuntimeError, ValueError) as error:
             raise ValueError(f"{path}: bad optimiser/target state: {error}") from None
-        memory_path = self.out / "memory.npz"
+        memory_path = self.out / data.get("memory_file", "memory.npz")
         if memory_path.is_file():
             self.memory.load(memory_path)
+            self.memory.pushes = int(memory_path.stem.split("_")[1])
             if len(self.memory) != data["memory_size"]:
                 raise ValueError(f"{memory_path}: holds {len(self.memory)} transitions, the "
                                  f"checkpoint expects {data['memory_size']}")
