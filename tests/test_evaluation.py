@@ -136,7 +136,7 @@ def test_cli_evaluate_writes_json_and_markdown(tmp_path, capsys):
     assert set(tmp_path.iterdir()) == {out, md}  # no temporary files left behind
     # compare reads it back.
     assert main(["compare", str(out), str(out)]) == 0
-    assert "paper: ORCA" in capsys.readouterr().out
+    assert "paper: ORCA" in capsys.readouterr().out  # the paper row beside ours
 
 
 @pytest.mark.parametrize(

@@ -111,10 +111,17 @@ _DIGITS = {"success_rate": 3, "collision_rate": 3, "nav_time": 2, "discomfort_fr
 
 
 def row_label(result: dict) -> str:
+    """e.g. ``orca (kinematic, visible, safety_space=0.15)``."""
     config = result["config"]
     task = config.get("task_kwargs", {})
     visible = "visible" if task.get("robot_visible", True) else "invisible"
-    return f"{config['policy']['name']} ({task.get('dynamics', 'dynamic')}, {visible})"
+    if config.get("task", "").endswith("_invisible"):
+        visible = "invisible"
+    parts = [task.get("dynamics", "dynamic"), visible]
+    policy = config["policy"]
+    if "safety_space" in policy:
+        parts.append(f"safety_space={policy['safety_space']:g}")
+    return f"{policy['name']} ({', '.join(parts)})"
 
 
 def markdown_tables(results: list[dict], with_paper: bool = True) -> str:
@@ -125,15 +132,17 @@ def markdown_tables(results: list[dict], with_paper: bool = True) -> str:
                                   ("Table 2", paper.TABLE2_COLUMNS, paper.TABLE2)):
         lines += [f"**{title}**", "", "| method | " + " | ".join(columns.values()) + " |",
                   "|---|" + "---|" * len(columns)]
+        shown = []
         for result in results:
             cells = [_fmt(result.get(k), _DIGITS[k]) for k in columns]
             lines.append(f"| {row_label(result)} | " + " | ".join(cells) + " |")
             row = paper.PAPER_ROWS.get(result["config"]["policy"]["name"])
-            if with_paper and row in table:
-                cells = [f"{table[row][k]:g}" if k in table[row] else "-"
-                         for k in columns]
-                lines.append(f"| paper: {row} ({paper.PAPER_SETTINGS[row]}) | "
-                             + " | ".join(cells) + " |")
+            if row in table and row not in shown:
+                shown.append(row)
+        for row in shown if with_paper else ():
+            cells = [f"{table[row][k]:g}" if k in table[row] else "-" for k in columns]
+            lines.append(f"| *paper: {row}* ({paper.PAPER_SETTINGS[row]}) | "
+                         + " | ".join(cells) + " |")
         lines.append("")
     episodes = sorted({r["episodes"] for r in results})
     lines.append(f"Episodes per row: {', '.join(map(str, episodes))}; time limit 25 s "
