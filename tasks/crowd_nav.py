@@ -47,6 +47,29 @@ PARKING_ORIGIN = np.array([100.0, 100.0])
 _BAD_QACC = int(mj.mjtWarning.mjWARN_BADQACC)
 
 EVENTS = ("success", "collision", "timeout", "discomfort", "none")
+_SUCCESS, _COLLISION, _TIMEOUT, _DISCOMFORT, _NONE = range(len(EVENTS))
+
+
+@numba.njit(cache=True)
+def _step_event(d_min, reached, timeout, discomfort_dist):
+    """Index into EVENTS of a step: collision > success > timeout > discomfort > none."""
+    if d_min < 0.0:
+        return _COLLISION
+    if reached:
+        return _SUCCESS
+    if timeout:
+        return _TIMEOUT
+    if d_min < discomfort_dist:
+        return _DISCOMFORT
+    return _NONE
+
+
+@numba.njit(cache=True)
+def _step_events(d_min, reached, timeout, discomfort_dist):
+    out = np.empty(d_min.shape[0], dtype=np.int64)
+    for k in range(d_min.shape[0]):
+        out[k] = _step_event(d_min[k], reached[k], timeout, discomfort_dist)
+    return out
 
 # Observation layout (documented for users; the rows of `robot` and of `humans`).
 ROBOT_FIELDS = ("px", "py", "vx", "vy", "radius", "gx", "gy", "v_pref", "theta")
@@ -491,16 +514,8 @@ class CrowdNavTask(base.Task):
             p.success_reward, p.collision_penalty, p.discomfort_dist, p.discomfort_penalty_factor,
         )
         discomfort = 0.0 <= d_min < p.discomfort_dist
-        if d_min < 0.0:
-            event = "collision"
-        elif reached:
-            event = "success"
-        elif time >= self.time_limit - 1e-9:
-            event = "timeout"
-        elif discomfort:
-            event = "discomfort"
-        else:
-            event = "none"
+        event = EVENTS[_step_event(d_min, reached, time >= self.time_limit - 1e-9,
+                                   p.discomfort_dist)]
         self.last_step = StepInfo(
             event=event, reward=goal + collision + discomfort_term,
             reward_terms={"goal": goal, "collision": collision, "discomfort": discomfort_term},
@@ -609,13 +624,7 @@ class CrowdNavTask(base.Task):
             self.reward_params,
         )
         timeout = physics.time() + dt >= self.time_limit - 1e-9
-        collided = d_min < 0.0
-        success = reached & ~collided
-        events = np.full(len(a), EVENTS.index("timeout" if timeout else "none"))
-        events[(events != EVENTS.index("timeout")) & (d_min >= 0.0)
-               & (d_min < self.reward_params.discomfort_dist)] = EVENTS.index("discomfort")
-        events[success] = EVENTS.index("success")
-        events[collided] = EVENTS.index("collision")
+        events = _step_events(d_min, reached, timeout, self.reward_params.discomfort_dist)
         robot_states, human_states = self._states(
             np.concatenate([robot_next, human_next]), np.concatenate([a, self._human_commands]),
             num_robot_rows=len(a),
@@ -625,7 +634,7 @@ class CrowdNavTask(base.Task):
             human_mask=self.human_mask.copy(),
             robot_states=robot_states,
             rewards=reward,
-            dones=collided | success | timeout,
+            dones=(events == _COLLISION) | (events == _SUCCESS) | timeout,
             events=events,
             min_distances=d_min,
         )

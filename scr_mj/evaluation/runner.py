@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from tqdm import tqdm
 
-from scr_mj.evaluation.records import EpisodeRecorder, EpisodeRecord
+from scr_mj.evaluation.records import EpisodeRecord, EpisodeRecorder
 from scr_mj.policies import Policy
 
 #: Cap of the human-time continuation, seconds from the episode start (SPEC 14).

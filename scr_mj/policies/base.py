@@ -24,7 +24,7 @@ class Policy(abc.ABC):
     name: str = "policy"
     weights_path: str | None = None
 
-    def reset(self, env) -> None:
+    def reset(self, env) -> None:  # noqa: B027 (optional hook, deliberately not abstract)
         """Called after each ``env.reset()``; policies with episode state clear it here."""
 
     @abc.abstractmethod

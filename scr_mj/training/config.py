@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 from scr_mj import atomic
 

@@ -1,8 +1,9 @@
 """A training run: ORCA demonstrations -> imitation -> TD value learning, resumable.
 
 The run folder holds ``config.json``, ``checkpoint.pt`` (policy, target network, optimiser,
-generators, counters), ``memory_<pushes>.npz`` (the replay memory the checkpoint names), ``log.csv`` (one row per imitation
-epoch and per RL episode), ``val.csv`` (validations) and, at the end, ``policy.pt``. Files are
+generators, counters), ``memory_<pushes>.npz`` (the replay memory the checkpoint names),
+``log.csv`` (one row per imitation epoch and per RL episode), ``val.csv`` (validations) and,
+at the end, ``policy.pt``. Files are
 written atomically; a run killed at any moment resumes (``resume=True``) from its last
 checkpoint and loses at most one checkpoint interval.
 
