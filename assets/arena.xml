@@ -24,6 +24,8 @@
            diffuse="0.3 0.3 0.3"/>
     <!-- orthographic, 12 m tall: the +-6 m square of CrowdNav's videos, discs at true size -->
     <camera name="top" pos="0 0 12" xyaxes="1 0 0 0 1 0" projection="orthographic" fovy="12"/>
-    <camera name="perspective" pos="0 -11 8.5" xyaxes="1 0 0 0 0.61 0.79" fovy="50"/>
+    <!-- 45 degrees down at the origin from 12 m: the crowd fills the view, the robot's start
+         (y = -4) stays in it -->
+    <camera name="perspective" pos="0 -8.5 8.5" xyaxes="1 0 0 0 0.707 0.707" fovy="45"/>
   </worldbody>
 </mujoco>

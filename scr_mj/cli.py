@@ -237,6 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--window", type=int, default=200, help="running-mean window")
     plot.set_defaults(func=cmd_plot)
 
+    from scr_mj import rendering
+
+    rendering.add_render_parser(sub)
+
     tasks = sub.add_parser("tasks", help=cmd_tasks.__doc__)
     tasks.set_defaults(func=cmd_tasks)
     return parser
