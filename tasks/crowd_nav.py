@@ -465,7 +465,9 @@ class CrowdNavTask(base.Task):
         )
         self.human_arrival_times = np.full(h_max, np.nan)
         self.last_step = None
-        self._human_commands = self.crowd_policy.velocities(positions, np.zeros_like(positions))
+        self._human_overrides: dict[int, np.ndarray] = {}
+        self._human_commands = self._apply_overrides(
+            self.crowd_policy.velocities(positions, np.zeros_like(positions)))
 
     # -- dynamics ---------------------------------------------------------------------------
     @property
@@ -521,7 +523,8 @@ class CrowdNavTask(base.Task):
             reward_terms={"goal": goal, "collision": collision, "discomfort": discomfort_term},
             min_distance=d_min, discomfort=discomfort, human_commands=self._human_commands,
         )
-        self._human_commands = self.crowd_policy.velocities(path[-1], physics.agent_velocities())
+        self._human_commands = self._apply_overrides(
+            self.crowd_policy.velocities(path[-1], physics.agent_velocities()))
 
     def run_humans_to_goals(self, physics: Physics, max_time: float = 1000.0) -> np.ndarray:
         """Simulates on after the episode until every human has reached its goal.
@@ -534,13 +537,48 @@ class CrowdNavTask(base.Task):
             (H,) first-arrival times from the episode start (NaN: not within `max_time`, or
             not in the scene).
         """
-        substeps = max(1, round(self.control_timestep / physics.model.opt.timestep))
         while (np.isnan(self.human_arrival_times[self.human_mask]).any()
                and physics.time() < max_time - 1e-9):
-            self.before_step(self.crowd_policy.robot_velocity, physics)
-            physics.step(substeps)
-            self.after_step(physics)
+            self.advance(physics, self.crowd_policy.robot_velocity)
         return self.human_arrival_times.copy()
+
+    def advance(self, physics: Physics, action) -> StepInfo:
+        """One control step outside dm_control's episode bookkeeping: no time limit, no
+        termination (e.g. to run the humans on after an episode, or for the interactive study,
+        where a collision of the robot does not end the trial). Returns the step's info."""
+        substeps = max(1, round(self.control_timestep / physics.model.opt.timestep))
+        self.before_step(action, physics)
+        physics.step(substeps)
+        self.after_step(physics)
+        return self.last_step
+
+    def set_human_velocity(self, index: int, velocity) -> None:
+        """Drives human `index` by a given velocity (m/s) instead of ORCA from now on (e.g. a
+        person steering it); ``None`` hands it back to ORCA. The look-ahead predicts such a
+        human at its given velocity.
+
+        Raises:
+            ValueError: for a human not in the scene or a velocity that is not two finite
+                numbers.
+        """
+        if not (0 <= index < self.max_humans and self.human_mask[index]):
+            raise ValueError(f"human {index!r} is not in the scene")
+        if velocity is None:
+            self._human_overrides.pop(index, None)
+            self._human_commands[index] = self._orca_commands[index]
+            return
+        v = np.asarray(velocity, dtype=float)
+        if v.shape != (2,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"velocity must be two finite numbers, got {velocity!r}")
+        self._human_overrides[index] = v
+        self._human_commands[index] = v
+
+    def _apply_overrides(self, commands: np.ndarray) -> np.ndarray:
+        """Keeps the humans' ORCA velocities and returns them with the overrides applied."""
+        self._orca_commands = commands.copy()
+        for index, velocity in self._human_overrides.items():
+            commands[index] = velocity
+        return commands
 
     # -- the dm_control interface ------------------------------------------------------------
     def action_spec(self, physics: Physics) -> specs.BoundedArray:

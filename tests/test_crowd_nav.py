@@ -306,3 +306,25 @@ def test_first_step_type_and_reset():
     timestep = env.reset()
     assert timestep.step_type == StepType.FIRST
     assert env.task.last_step is None
+
+
+def test_a_steered_human_follows_its_velocity_and_the_trial_can_go_on():
+    env = load("crossing_90", task_kwargs={"dynamics": "kinematic"})
+    env.reset()
+    task, physics = env.task, env.physics
+    assert task.human_num == 1
+    np.testing.assert_array_equal(physics.human_positions()[0], [-4.0, 0.0])
+    task.set_human_velocity(0, [0.0, 1.0])  # a person walks north instead of east
+    pred = task.lookahead(physics, np.zeros((1, 2)))
+    np.testing.assert_allclose(pred.human_states[0, :2], [-4.0, 0.25])
+    for _ in range(4):
+        info = task.advance(physics, [0.0, 0.0])
+    np.testing.assert_allclose(physics.human_positions()[0], [-4.0, 1.0], atol=1e-9)
+    assert info.event == "none"
+    task.set_human_velocity(0, None)  # back to ORCA: heads for (4, 0)
+    task.advance(physics, [0.0, 0.0])
+    assert physics.human_velocities()[0, 0] > 0.5
+    with pytest.raises(ValueError, match="human 3"):
+        task.set_human_velocity(3, [0.0, 0.0])
+    with pytest.raises(ValueError, match="finite"):
+        task.set_human_velocity(0, [np.nan, 0.0])
