@@ -216,7 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.set_defaults(func=cmd_compare)
 
     train = sub.add_parser("train", help=cmd_train.__doc__)
-    train.add_argument("--policy", required=True, choices=("cadrl", "lstm_rl", "sarl", "ib"))
+    train.add_argument("--policy", required=True,
+                       choices=("cadrl", "lstm_rl", "sarl", "ib", "scr"))
     train.add_argument("--out", required=True, help="run folder (checkpoints, logs, weights)")
     train.add_argument("--seed", type=int)
     train.add_argument("--config", help="TOML or JSON file of TrainConfig settings")
@@ -237,9 +238,10 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--window", type=int, default=200, help="running-mean window")
     plot.set_defaults(func=cmd_plot)
 
-    from scr_mj import rendering
+    from scr_mj import interactive, rendering
 
     rendering.add_render_parser(sub)
+    interactive.add_interactive_parsers(sub)
 
     tasks = sub.add_parser("tasks", help=cmd_tasks.__doc__)
     tasks.set_defaults(func=cmd_tasks)
