@@ -163,6 +163,21 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_paper_tables(args) -> int:
+    """Evaluates every shipped policy on the test scenes and writes the paper's two tables."""
+    from scr_mj.evaluation.paper_tables import paper_tables
+
+    if args.episodes <= 0 or args.episodes > 500:
+        raise ValueError(f"--episodes must be in 1..500, got {args.episodes}")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    path = paper_tables(args.out_dir, episodes=args.episodes, workers=args.workers,
+                        dynamics=args.dynamics, progress=not args.quiet)
+    print(path.read_text())
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_tasks(args) -> int:
     """Lists the registered tasks with their tags."""
     from scr_mj.tasks import SUITE
@@ -237,6 +252,14 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", help="PNG path (default RUN_DIR/curves.png)")
     plot.add_argument("--window", type=int, default=200, help="running-mean window")
     plot.set_defaults(func=cmd_plot)
+
+    tables = sub.add_parser("paper-tables", help=cmd_paper_tables.__doc__)
+    tables.add_argument("--out-dir", default="results")
+    tables.add_argument("--episodes", type=int, default=500)
+    tables.add_argument("--workers", type=int, default=2)
+    tables.add_argument("--dynamics", default="dynamic", choices=DYNAMICS_MODES)
+    tables.add_argument("--quiet", action="store_true")
+    tables.set_defaults(func=cmd_paper_tables)
 
     from scr_mj import interactive, rendering
 

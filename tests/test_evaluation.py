@@ -163,3 +163,17 @@ def test_cli_evaluate_unwritable_output(tmp_path, capsys):
     assert code == 2
     assert "does not exist" in capsys.readouterr().err
     assert main(["compare", str(tmp_path / "missing.json")]) == 2
+
+
+def test_paper_tables_evaluate_what_is_shipped_and_resume(tmp_path, monkeypatch):
+    from scr_mj.evaluation import paper_tables as pt
+
+    monkeypatch.setattr(pt, "pretrained_path", lambda name: tmp_path / "none" / name)
+    path = pt.paper_tables(tmp_path, episodes=3, workers=1, progress=False)
+    text = path.read_text()
+    assert "orca (dynamic, visible" in text and "orca (dynamic, invisible" in text
+    assert "*paper: ORCA*" in text
+    assert "Not shipped yet" in text and "sarl" in text
+    first = (tmp_path / "orca_dynamic_visible.json").stat().st_mtime_ns
+    pt.paper_tables(tmp_path, episodes=3, workers=1, progress=False)  # reuses finished runs
+    assert (tmp_path / "orca_dynamic_visible.json").stat().st_mtime_ns == first
