@@ -66,6 +66,7 @@ VALUE_POLICIES = {
     "lstm_rl": ValueConfig("lstm_rl"),
     "sarl": ValueConfig("sarl"),
     "ib": ValueConfig("sarl"),  # SARL trained and tested with the robot invisible
+    "scr": ValueConfig("sarl", with_om=True),  # + empowerment networks (policies/scr.py)
 }
 
 
@@ -181,7 +182,16 @@ class ValuePolicy(Policy):
         if name is not None and VALUE_POLICIES.get(name, config).kind != config.kind:
             raise ValueError(f"{source}: holds a {config.kind!r} network, but policy {name!r} "
                              f"needs {VALUE_POLICIES[name].kind!r}")
-        policy = cls(name or data.get("name", config.kind), config, seed=seed)
+        name = name or data.get("name", config.kind)
+        if "empowerment" in data or name == "scr":
+            from scr_mj.policies.scr import ScrPolicy
+
+            if "empowerment" not in data:
+                raise ValueError(f"{source}: an SCR checkpoint needs its empowerment networks")
+            cls = ScrPolicy
+        policy = cls(name, config, seed=seed)
+        if "empowerment" in data:
+            policy.load_empowerment(data["empowerment"], source)
         try:
             policy.net.load_state_dict(data["state_dict"])
         except (RuntimeError, KeyError) as error:

@@ -16,7 +16,7 @@ class TrainConfig:
     """Everything a training run depends on; saved as ``config.json`` in the run folder.
 
     Attributes:
-        policy: registry name of the policy trained: cadrl, lstm_rl, sarl or ib.
+        policy: registry name of the policy trained: cadrl, lstm_rl, sarl, ib or scr.
         seed: the one seed of python, numpy and torch (exploration draws from its own
             generator seeded from it).
         task: scene rule of the training task.
@@ -46,6 +46,14 @@ class TrainConfig:
         val_every: RL episodes between validations (0: never).
         val_episodes: validation episodes (the first cases of the val phase).
         checkpoint_every: RL episodes between checkpoints.
+        scr_blend: how SCR blends the humans' empowerment into the value targets: ``code``,
+            ``additive`` or ``paper_eq7`` (`scr_mj.training.scr`).
+        scr_beta: the blend weight (None: 0.1 for code/additive, 0.25 for paper_eq7).
+        empowerment: preset of the empowerment networks (`EmpowermentConfig.preset`):
+            ``scr_mj`` (default: Gaussian transition, actions bounded before it, one
+            interaction layer; the code's networks otherwise) because with the code's and the
+            paper's networks the estimate does not tell a free human from a boxed-in one
+            (tests/test_empowerment.py); ``code`` and ``paper`` reproduce those.
         workers: processes for the demonstration and validation episodes.
         torch_threads: torch intra-op threads of the training process.
     """
@@ -76,6 +84,9 @@ class TrainConfig:
     val_every: int = 1000
     val_episodes: int = 100
     checkpoint_every: int = 250
+    scr_blend: str = "code"
+    scr_beta: float | None = None
+    empowerment: str = "scr_mj"
     workers: int = 2
     torch_threads: int = 1
 
@@ -104,6 +115,12 @@ class TrainConfig:
         for name in ("epsilon_start", "epsilon_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        from scr_mj.training.scr import BLENDS
+
+        if self.scr_blend not in BLENDS:
+            raise ValueError(f"scr_blend must be one of {BLENDS}, got {self.scr_blend!r}")
+        if self.scr_beta is not None and not 0.0 <= self.scr_beta <= 1.0:
+            raise ValueError(f"scr_beta must be in [0, 1], got {self.scr_beta!r}")
         if self.il_episodes == 0 and self.episodes == 0:
             raise ValueError("nothing to train: il_episodes and episodes are both 0")
 

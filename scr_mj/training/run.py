@@ -105,13 +105,28 @@ class TrainingRun:
         value_config = type(base)(**{**base.__dict__, "with_om": c.with_om or base.with_om})
         seed_everything(c.seed)
         torch.set_num_threads(c.torch_threads)
-        self.policy = ValuePolicy(c.policy, value_config, seed=c.seed + 1)
+        if c.policy == "scr":
+            from scr_mj.empowerment import EmpowermentConfig, EmpowermentLearner
+            from scr_mj.policies.scr import ScrPolicy
+
+            self.policy = ScrPolicy(c.policy, value_config, seed=c.seed + 1,
+                                    empowerment_config=EmpowermentConfig.preset(c.empowerment))
+        else:
+            self.policy = ValuePolicy(c.policy, value_config, seed=c.seed + 1)
         self.env = load(c.task, task_kwargs={**c.task_kwargs(), "phase": "train", "case": 0})
         self.max_humans = self.env.task.max_humans
         self.memory = ReplayMemory(c.capacity, self.max_humans, self.policy.features_np)
         self.sample_rng = np.random.default_rng(c.seed + 2)
-        self.learner = ValueLearner(self.policy.net, self.memory, self.sample_rng,
-                                    c.batch_size)
+        if c.policy == "scr":
+            from scr_mj.training.scr import ScrLearner
+
+            self.learner = ScrLearner(
+                self.policy.net, self.memory, self.sample_rng, c.batch_size,
+                EmpowermentLearner(self.policy.empowerment.config, self.policy.empowerment),
+                blend=c.scr_blend, beta=c.scr_beta)
+        else:
+            self.learner = ValueLearner(self.policy.net, self.memory, self.sample_rng,
+                                        c.batch_size)
         self.stage = "il"  # il -> rl -> done
         self.il_epoch = 0
         self.episode = 0
@@ -164,6 +179,8 @@ class TrainingRun:
         policy = ValuePolicy.from_checkpoint(data["policy"], source=str(path),
                                              name=self.config.policy)
         self.policy.net.load_state_dict(policy.net.state_dict())
+        if hasattr(policy, "empowerment"):  # the learner owns the same network objects
+            self.policy.empowerment.load_state_dict(policy.empowerment.state_dict())
         try:
             self.learner.load_state_dict(data["learner"])
         except (KeyError, RuntimeError, ValueError) as error:

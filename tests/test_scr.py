@@ -1,0 +1,63 @@
+"""SCR's policy and learner: blended targets, four networks in a checkpoint, a training run."""
+
+import numpy as np
+import pytest
+import torch
+
+from scr_mj.policies import make_policy
+from scr_mj.policies.scr import ScrPolicy
+from scr_mj.policies.value import ValueConfig, ValuePolicy
+from scr_mj.training.config import TrainConfig
+from scr_mj.training.run import train
+from scr_mj.training.scr import blend_targets
+
+
+def test_blends_follow_their_equations():
+    y = torch.tensor([0.5, 0.2])  # an imitation return, then r + gamma V'
+    bonus = torch.tensor([2.0, 4.0])
+    reward = torch.tensor([0.0, 0.1])
+    boot = torch.tensor([False, True])
+    torch.testing.assert_close(blend_targets(y, bonus, reward, boot, "code", 0.1),
+                               0.9 * y + 0.1 * bonus)
+    torch.testing.assert_close(blend_targets(y, bonus, reward, boot, "additive", 0.1),
+                               y + 0.1 * bonus)
+    eq7 = blend_targets(y, bonus, reward, boot, "paper_eq7", 0.25)
+    # Bootstrapped: (1 - b) I + b r + gamma V' with gamma V' = y - r.
+    assert float(eq7[1]) == pytest.approx(0.75 * 4.0 + 0.25 * 0.1 + (0.2 - 0.1))
+    assert float(eq7[0]) == pytest.approx(0.75 * 2.0 + 0.25 * 0.5)
+    with pytest.raises(ValueError, match="sum"):
+        blend_targets(y, bonus, reward, boot, "sum", 0.1)
+
+
+def test_scr_checkpoint_holds_all_four_networks(tmp_path):
+    policy = ScrPolicy("scr", ValueConfig("sarl", with_om=True))
+    path = tmp_path / "scr.pt"
+    policy.save(path)
+    loaded = make_policy("scr", weights=str(path))
+    assert isinstance(loaded, ScrPolicy)
+    for a, b in zip(policy.empowerment.state_dict().values(),
+                    loaded.empowerment.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    # A plain SARL file is not an SCR policy.
+    sarl = tmp_path / "sarl.pt"
+    ValuePolicy("scr", ValueConfig("sarl", with_om=True)).save(sarl)
+    with pytest.raises(ValueError, match="empowerment"):
+        make_policy("scr", weights=str(sarl))
+    with pytest.raises(ValueError, match="with_om"):
+        ScrPolicy("scr", ValueConfig("sarl"))
+
+
+def test_scr_trains_resumes_and_estimates_every_human(tmp_path):
+    tiny = dict(policy="scr", il_episodes=4, il_epochs=1, episodes=3, batches_per_episode=2,
+                batch_size=8, val_every=0, checkpoint_every=2, workers=1, capacity=500)
+    train(TrainConfig(**dict(tiny, episodes=2)), tmp_path / "r", progress=False)
+    policy = train(TrainConfig(**tiny), tmp_path / "r", resume=True, progress=False)
+    assert isinstance(policy, ScrPolicy)
+    from scr_mj.tasks import load
+
+    env = load("circle_crossing", task_kwargs={"phase": "test", "case": 0})
+    obs = env.reset().observation
+    estimates = policy.human_empowerment(obs)
+    assert estimates.shape == (5,) and np.all(np.isfinite(estimates))
+    with pytest.raises(ValueError, match="scr_blend"):
+        TrainConfig(policy="scr", scr_blend="mean")
