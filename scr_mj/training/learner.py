@@ -71,8 +71,11 @@ class ValueLearner:
 
     def step(self, idx: np.ndarray) -> float:
         """One optimiser step on the transitions `idx`; returns the loss."""
+        return self.value_step(idx, self.targets(idx))
+
+    def value_step(self, idx: np.ndarray, y: torch.Tensor) -> float:
+        """Regresses V(s_t) of the transitions `idx` onto `y`; returns the loss."""
         x, mask = self.tensors(idx)
-        y = self.targets(idx)
         self.net.train()
         loss = self.loss_fn(self.net(x, mask), y)
         self.optimizer.zero_grad(set_to_none=True)

@@ -75,22 +75,17 @@ class ScrLearner(ValueLearner):
         valid = torch.from_numpy(m.mask[idx] & m.next_mask[idx])
         return z, u, z_next, valid
 
-    def step(self, idx: np.ndarray) -> float:
+    def targets(self, idx: np.ndarray) -> torch.Tensor:
+        """Trains the empowerment networks on the batch's humans, then blends their estimate
+        into the value targets (steps 1 and 2 of the module docstring)."""
         z, u, z_next, valid = self._grids(idx)
         stats = self.empowerment.step(z, u, z_next, valid)
         bonus = empowerment.mean_over_humans(stats["estimate"], valid)  # (B,), detached
-        y = blend_targets(self.targets(idx), bonus, torch.from_numpy(self.memory.reward[idx]),
-                          torch.from_numpy(self.memory.bootstrap[idx]), self.blend, self.beta)
         self.last_stats = {"mi": stats["mi"], "transition": stats["transition"],
                            "bonus": float(bonus.mean())}
-        x, mask = self.tensors(idx)
-        self.net.train()
-        loss = self.loss_fn(self.net(x, mask), y)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.optimizer.step()
-        self.net.eval()
-        return float(loss.detach())
+        m = self.memory
+        return blend_targets(super().targets(idx), bonus, torch.from_numpy(m.reward[idx]),
+                             torch.from_numpy(m.bootstrap[idx]), self.blend, self.beta)
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "empowerment": self.empowerment.state_dict()}
