@@ -69,6 +69,10 @@ def test_value_policy_acts_from_the_81_actions_and_stops_at_goal():
     q = pred.rewards + 0.9 ** 0.25 * policy.value(pred.robot_states, pred.human_states,
                                                   pred.human_mask)
     np.testing.assert_array_equal(action, candidates[np.argmax(q)])
+    # The attention of the chosen candidate is what the rendering overlay shows.
+    overlays = policy.overlay(env)
+    assert len(overlays) == 5
+    assert sum(float(o.text) for o in overlays) == pytest.approx(1.0, abs=0.03)
     at_goal = dict(obs)
     at_goal["robot"] = obs["robot"].copy()
     at_goal["robot"][0:2] = obs["robot"][5:7] - [0.0, 0.1]
@@ -127,6 +131,9 @@ def test_same_seed_gives_identical_weights(tmp_path):
     for name in ("config.json", "checkpoint.pt", "log.csv", "policy.pt"):
         assert (tmp_path / "a" / name).is_file()
     assert len(list((tmp_path / "a").glob("memory_*.npz"))) == 1
+    # A training checkpoint loads as the policy it holds (e.g. to evaluate a run midway).
+    midway = ValuePolicy.load(tmp_path / "a" / "checkpoint.pt", name="sarl")
+    assert all(torch.equal(wa[k], v) for k, v in _weights(midway).items())
 
 
 def test_resumed_run_equals_an_uninterrupted_one(tmp_path):

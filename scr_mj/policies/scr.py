@@ -24,11 +24,9 @@ class ScrPolicy(ValuePolicy):
         super().__init__(name, config, net=net, seed=seed)
         self.empowerment = empowerment_nets or empowerment.EmpowermentNetworks(
             empowerment_config or empowerment.EmpowermentConfig())
-        self._overlay_estimates: np.ndarray | None = None
 
     def act(self, observation, env) -> np.ndarray:
         self._last_observation = observation
-        self._overlay_estimates = None
         return super().act(observation, env)
 
     def human_empowerment(self, observation) -> np.ndarray:
@@ -44,15 +42,8 @@ class ScrPolicy(ValuePolicy):
         obs = getattr(self, "_last_observation", None)
         if obs is None:
             return None
-        values = self.human_empowerment(obs)
-        mask = obs["human_mask"]
-        finite = values[mask]
-        scale = max(float(np.max(np.abs(finite))), 1e-6) if finite.size else 1.0
-        overlays = rendering.overlays_from_values(np.nan_to_num(values) / scale, mask,
-                                                  fmt="{:.2f}")
-        for item, value in zip(overlays, values[mask], strict=False):
-            item.text = f"E {value:.2f}"
-        return overlays
+        return rendering.overlays_from_values(self.human_empowerment(obs), obs["human_mask"],
+                                              fmt="E {:.2f}")
 
     def checkpoint(self) -> dict:
         data = super().checkpoint()

@@ -91,6 +91,7 @@ class ValuePolicy(Policy):
         self.exploring = False
         self.rng = np.random.default_rng(seed)
         self._actions = {}
+        self._attention = None
 
     # -- features ---------------------------------------------------------------------------
     def features(self, robot, humans, mask):
@@ -144,12 +145,21 @@ class ValuePolicy(Policy):
         pred = env.task.lookahead(env.physics, candidates)
         values = self.value(pred.robot_states, pred.human_states, pred.human_mask)
         q = pred.rewards + self.step_discount(env.control_timestep(), float(robot[7])) * values
-        return candidates[int(np.argmax(q))].copy()
-
-    def attention_weights(self) -> np.ndarray | None:
-        """SARL's attention weights (B, H) from the last network call, if the net has them."""
+        best = int(np.argmax(q))
         weights = getattr(self.net, "last_weights", None)
-        return None if weights is None else weights.numpy()
+        # SARL's attention over the humans in the chosen candidate's next state (overlays).
+        self._attention = None if weights is None else (weights[best].numpy(),
+                                                        pred.human_mask)
+        return candidates[best].copy()
+
+    def overlay(self, env):
+        """Rendering hook: SARL's attention weight of each human for the last decision."""
+        from scr_mj import rendering
+
+        attention = getattr(self, "_attention", None)
+        if attention is None:
+            return None
+        return rendering.overlays_from_values(attention[0], attention[1], fmt="{:.2f}")
 
     def config(self) -> dict:
         return {"name": self.name, **dataclasses.asdict(self.value_config)}
@@ -205,8 +215,8 @@ class ValuePolicy(Policy):
         from scr_mj.training.checkpoint import load_torch
 
         data = load_torch(path)
-        if isinstance(data, dict) and "policy" in data and "format" not in data:
-            data = data["policy"]  # a training checkpoint
+        if isinstance(data, dict) and data.get("format") == "scr_mj.train":
+            data = data["policy"]  # a training checkpoint holds the policy
         return cls.from_checkpoint(data, source=str(path), name=name, seed=seed)
 
 
