@@ -29,6 +29,7 @@ import errno
 import ipaddress
 import json
 import socket
+import sys
 import threading
 import time
 from http import HTTPStatus
@@ -281,6 +282,13 @@ class _Handler(BaseHTTPRequestHandler):
 
 class _HTTPServer(ThreadingHTTPServer):
     daemon_threads = True
+
+    def handle_error(self, request, client_address):
+        # A page closed or reloaded mid-request is normal, not an error worth a traceback.
+        error = sys.exc_info()[1]
+        if isinstance(error, ConnectionError):
+            return
+        super().handle_error(request, client_address)
 
 
 class _HTTPServer6(_HTTPServer):
