@@ -213,3 +213,38 @@ def test_bad_training_settings_are_named():
     assert TrainConfig(policy="cadrl").human_num == 1
     assert TrainConfig(policy="ib").robot_visible is False
     assert build_network("sarl", 13).mlp1[0].in_features == 13
+
+
+def test_cached_next_values_equal_the_target_network(tmp_path):
+    from scr_mj.training.run import TrainingRun
+
+    run = TrainingRun(TrainConfig(policy="sarl", **TINY), tmp_path, progress=False)
+    run.out.mkdir(exist_ok=True)
+    run._demonstrations()
+    learner, memory = run.learner, run.memory
+    idx = np.arange(len(memory))
+    x, mask = learner.tensors(idx, next_state=True)
+
+    def direct():
+        with torch.no_grad():
+            return learner.target_net(x, mask).numpy()
+
+    np.testing.assert_allclose(learner.next_state_values(idx), direct(), rtol=1e-5, atol=1e-6)
+    # A new target network invalidates the cache; new rows are computed on demand.
+    with torch.no_grad():
+        for p in learner.net.parameters():
+            p.add_(0.1)
+    learner.update_target()
+    np.testing.assert_allclose(learner.next_state_values(idx[:50]), direct()[:50], rtol=1e-5,
+                               atol=1e-6)
+    before = learner.next_state_values(idx[:5]).copy()
+    memory.push(**{k: getattr(memory, k)[:5] * 0 if k in ("next_robot", "next_humans")
+                   else getattr(memory, k)[:5] for k in
+                   ("robot", "humans", "mask", "next_robot", "next_humans", "next_mask",
+                    "reward", "done", "discount", "target", "bootstrap")})
+    rows = (memory.position - 5 + np.arange(5)) % memory.capacity
+    x2, m2 = learner.tensors(rows, next_state=True)
+    with torch.no_grad():
+        fresh = learner.target_net(x2, m2).numpy()
+    np.testing.assert_allclose(learner.next_state_values(rows), fresh, rtol=1e-5, atol=1e-6)
+    assert before.shape == (5,)

@@ -88,7 +88,7 @@ class TrainConfig:
     scr_beta: float | None = None
     empowerment: str = "scr_mj"
     workers: int = 2
-    torch_threads: int = 1
+    torch_threads: int = 2
 
     def __post_init__(self):
         from scr_mj.policies.value import VALUE_POLICIES

@@ -3,8 +3,13 @@
 Targets are the transitions' fixed targets (imitation returns, or TD targets frozen at
 insertion) or, for transitions flagged `bootstrap`, r + discount * V_target(s_t+1) (0 after a
 terminal step) computed with the target network when the batch is drawn. `ValueLearner` is
-the extension point for SCR: its empowerment learner overrides `targets` (to blend in the
-humans' empowerment) and `step` (to train its own networks on the same batch).
+the extension point for SCR: its learner overrides `targets` (to train the empowerment
+networks on the batch and blend their estimate into the targets).
+
+V_target(s_t+1) is cached: the target network changes only every `target_update` episodes, so
+each transition's value is computed once per target network, in fixed blocks of
+`VALUE_BLOCK` memory rows (always full blocks, so a row's value never depends on when it was
+computed, and a resumed run stays bit-identical to an uninterrupted one).
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import torch
 from torch import nn
 
 from scr_mj.training.memory import ReplayMemory
+
+VALUE_BLOCK = 1024
 
 
 class ValueLearner:
@@ -40,6 +47,11 @@ class ValueLearner:
         self.batch_size = batch_size
         self.optimizer: torch.optim.Optimizer | None = None
         self.loss_fn = nn.MSELoss()
+        blocks = -(-memory.capacity // VALUE_BLOCK)
+        self._next_values = np.zeros(blocks * VALUE_BLOCK, np.float32)
+        self._value_stamps = np.full(blocks * VALUE_BLOCK, -1, np.int64)
+        self._block_target = np.full(blocks, -1, np.int64)
+        self._target_version = 0
 
     def set_learning_rate(self, lr: float) -> None:
         """A new SGD optimiser (momentum 0.9), as CrowdNav makes one per phase."""
@@ -48,6 +60,36 @@ class ValueLearner:
 
     def update_target(self) -> None:
         self.target_net.load_state_dict(self.net.state_dict())
+        self._target_version += 1  # every cached V_target is stale
+
+    def next_state_values(self, idx: np.ndarray) -> np.ndarray:
+        """V_target(s_t+1) of the transitions `idx`, from the block cache."""
+        m = self.memory
+        for block in np.unique(idx // VALUE_BLOCK):
+            rows = slice(block * VALUE_BLOCK, (block + 1) * VALUE_BLOCK)
+            stamps = m.stamp[rows] if rows.stop <= m.capacity else np.concatenate(
+                [m.stamp[rows], np.zeros(rows.stop - m.capacity, np.int64)])
+            if (self._block_target[block] == self._target_version
+                    and np.array_equal(self._value_stamps[rows], stamps)):
+                continue
+            x, mask = self._block_tensors(block)
+            with torch.no_grad():
+                self._next_values[rows] = self.target_net(x, mask).numpy()
+            self._value_stamps[rows] = stamps
+            self._block_target[block] = self._target_version
+        return self._next_values[idx]
+
+    def _block_tensors(self, block: int):
+        """The next-state inputs of one full block of rows (zero rows past the capacity)."""
+        m = self.memory
+        start, stop = block * VALUE_BLOCK, (block + 1) * VALUE_BLOCK
+        x = m.next_features[start:stop]
+        mask = m.next_feature_mask[start:stop]
+        if len(x) < VALUE_BLOCK:
+            pad = VALUE_BLOCK - len(x)
+            x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), x.dtype)])
+            mask = np.concatenate([mask, np.zeros((pad, *mask.shape[1:]), bool)])
+        return torch.from_numpy(x), torch.from_numpy(mask)
 
     def tensors(self, idx: np.ndarray, next_state: bool = False):
         m = self.memory
@@ -61,9 +103,7 @@ class ValueLearner:
         boot = m.bootstrap[idx]
         if boot.any():
             sel = idx[boot]
-            x, mask = self.tensors(sel, next_state=True)
-            with torch.no_grad():
-                v_next = self.target_net(x, mask)
+            v_next = torch.from_numpy(self.next_state_values(sel))
             live = torch.from_numpy(~m.done[sel])
             y[torch.from_numpy(boot)] = (torch.from_numpy(m.reward[sel])
                                         + torch.from_numpy(m.discount[sel]) * v_next * live)
@@ -76,12 +116,12 @@ class ValueLearner:
     def value_step(self, idx: np.ndarray, y: torch.Tensor) -> float:
         """Regresses V(s_t) of the transitions `idx` onto `y`; returns the loss."""
         x, mask = self.tensors(idx)
-        self.net.train()
+        # The networks have no dropout or batch norm: train/eval modes would change nothing
+        # (and switching them costs ~1 ms a step).
         loss = self.loss_fn(self.net(x, mask), y)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
-        self.net.eval()
         return float(loss.detach())
 
     def optimize(self, num_batches: int) -> float:
@@ -104,6 +144,7 @@ class ValueLearner:
 
     def load_state_dict(self, state: dict) -> None:
         self.target_net.load_state_dict(state["target"])
+        self._target_version += 1
         if state.get("lr") is not None:
             self.set_learning_rate(state["lr"])
             self.optimizer.load_state_dict(state["optimizer"])

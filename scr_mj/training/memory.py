@@ -61,6 +61,7 @@ class ReplayMemory:
         self.size = 0
         self.position = 0
         self.pushes = 0  # counts pushes, so a saver can skip an unchanged memory
+        self.stamp = np.zeros(n, np.int64)  # the push that wrote each row (caches check it)
 
     def __len__(self) -> int:
         return self.size
@@ -93,6 +94,7 @@ class ReplayMemory:
         self.next_features[idx] = next_features
         self.feature_mask[idx] = feature_mask
         self.next_feature_mask[idx] = next_feature_mask
+        self.stamp[idx] = self.pushes + 1
         self.position = int((self.position + count) % self.capacity)
         self.size = int(min(self.size + count, self.capacity))
         self.pushes += 1
