@@ -49,7 +49,8 @@ def test_scr_checkpoint_holds_all_four_networks(tmp_path):
 
 def test_scr_trains_resumes_and_estimates_every_human(tmp_path):
     tiny = dict(policy="scr", il_episodes=4, il_epochs=1, episodes=3, batches_per_episode=2,
-                batch_size=8, val_every=0, checkpoint_every=2, workers=1, capacity=500)
+                batch_size=8, val_every=0, checkpoint_every=2, workers=1, capacity=500,
+                torch_threads=1)
     train(TrainConfig(**dict(tiny, episodes=2)), tmp_path / "r", progress=False)
     policy = train(TrainConfig(**tiny), tmp_path / "r", resume=True, progress=False)
     assert isinstance(policy, ScrPolicy)

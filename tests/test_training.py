@@ -13,7 +13,8 @@ from scr_mj.training.memory import ReplayMemory
 from scr_mj.training.run import train
 
 TINY = dict(il_episodes=6, il_epochs=2, episodes=4, batches_per_episode=3, batch_size=16,
-            val_every=0, checkpoint_every=2, target_update=2, workers=1, capacity=2000)
+            val_every=0, checkpoint_every=2, target_update=2, workers=1, capacity=2000,
+            torch_threads=1)
 
 
 @pytest.mark.parametrize("net_class", [CadrlNet, LstmRlNet, SarlNet])
