@@ -224,6 +224,19 @@ def pretrained_path(name: str) -> Path:
     return PRETRAINED_DIR / name / "policy.pt"
 
 
+def _warn_if_interim(name: str, status_path: Path) -> None:
+    """Says so on stderr when the shipped weights are from an unfinished training run."""
+    import json
+    import sys
+
+    if status_path.is_file():
+        status = json.loads(status_path.read_text())
+        if not status.get("final", True):
+            print(f"note: the shipped {name} weights are interim (RL episode "
+                  f"{status.get('rl_episodes_done')} of {status.get('rl_episodes_scheduled')})",
+                  file=sys.stderr)
+
+
 def _factory(name: str):
     def make(weights=None, seed: int = 0):
         if weights is None:
@@ -231,6 +244,7 @@ def _factory(name: str):
             if not weights.is_file():
                 raise ValueError(f"no shipped weights for policy {name!r} ({weights}); train "
                                  f"them with `scr-mj train --policy {name}` or pass --weights")
+            _warn_if_interim(name, weights.parent / "status.json")
         return ValuePolicy.load(weights, name=name, seed=seed)
 
     make.learned = True
