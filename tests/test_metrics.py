@@ -33,6 +33,7 @@ def make_record(velocities=None, positions=None, rewards=None, min_distances=Non
         actions=velocities[1:] if actions is None else np.asarray(actions, dtype=float),
         min_distances=min_distances, rewards=rewards, events=["none"] * steps, outcome=outcome,
         human_arrival_times=np.asarray(arrivals, dtype=float),
+        human_time_continued=outcome == "success",
     )
 
 
@@ -125,6 +126,12 @@ def test_success_only_averaging_and_rates():
     windowed = metrics.summarize([fast, late], time_window=20.0)
     assert windowed["success_rate"]["mean"] == 0.5
     assert windowed["timeout_rate"]["mean"] == 0.5
+
+
+def test_human_time_needs_the_continuation():
+    record = make_record(rewards=np.zeros(4), arrivals=[3.0, np.nan])
+    record.human_time_continued = False  # e.g. --no-human-time: humans still walking
+    assert math.isnan(metrics.summarize([record])["human_time"]["mean"])
 
 
 def test_unfinished_humans_are_counted_not_averaged():

@@ -180,7 +180,10 @@ def summarize(records: list[EpisodeRecord], time_window: float | None = None,
         "separation_distance": ([separation_distance(r) for r in records], success),
     }
     ht = np.array([human_time(r) for r in records])
-    per_episode["human_time"] = (ht, success * np.isfinite(ht))
+    # Only successes whose humans were run on to their goals count (otherwise the humans
+    # still walking would be left out and the mean biased low).
+    continued = np.array([r.human_time_continued for r in records], dtype=float)
+    per_episode["human_time"] = (ht, success * continued * np.isfinite(ht))
     for name, fn in (("jerk", mean_abs_jerk), ("jerk_code", code_jerk)):
         values = np.array([fn(r) for r in records])
         per_episode[name] = (values, success * np.isfinite(values))
@@ -191,6 +194,7 @@ def summarize(records: list[EpisodeRecord], time_window: float | None = None,
         out[name] = {"mean": mean, "ci95": list(ci)}
     out = {name: out[name] for name in FIGURES}
     out["successes"] = int(success.sum())
-    out["humans_unfinished"] = int(sum(humans_unfinished(r)
-                                       for r, s in zip(records, success, strict=True) if s))
+    out["humans_unfinished"] = int(sum(humans_unfinished(r) for r, s in
+                                       zip(records, success, strict=True)
+                                       if s and r.human_time_continued))
     return out
