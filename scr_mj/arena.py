@@ -158,3 +158,38 @@ def build_arena_xml(
             dynamics,
         )
     return etree.tostring(root, pretty_print=True).decode()
+
+
+def agent_elements(model) -> dict:
+    """Ids and addresses of every agent's elements in a compiled arena (`mujoco.MjModel`).
+
+    Returns a dict of lists, robot first: ``names`` (``robot``, ``human_0``, ...), ``qpos`` and
+    ``qvel`` (addresses of the x then y joint of each agent), ``ctrl`` (their actuators),
+    ``geoms`` and ``sites`` (goal markers).
+
+    Raises:
+        ValueError: if the model lacks an element an arena has.
+    """
+    import mujoco
+
+    def find(kind, name):
+        index = mujoco.mj_name2id(model, kind, name)
+        if index < 0:
+            raise ValueError(f"the model has no element named {name!r}: not a crowd arena")
+        return index
+
+    names = ["robot"]
+    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"human_{len(names) - 1}") >= 0:
+        names.append(f"human_{len(names) - 1}")
+    out = {"names": names, "qpos": [], "qvel": [], "ctrl": [], "geoms": [], "sites": []}
+    for name in names:
+        kind, _, index = name.partition("_")
+        suffix = f"_{index}" if index else ""
+        for axis in ("x", "y"):
+            joint = find(mujoco.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
+            out["qpos"].append(int(model.jnt_qposadr[joint]))
+            out["qvel"].append(int(model.jnt_dofadr[joint]))
+            out["ctrl"].append(find(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
+        out["geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
+        out["sites"].append(find(mujoco.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
+    return out

@@ -1138,27 +1138,10 @@ class FrameRenderer:
 
 def _agent_layout(model) -> dict:
     """qpos addresses (robot x, y, human_0 x, y, ...), geoms and goal sites of the agents."""
-    import mujoco
+    from scr_mj.arena import agent_elements
 
-    def find(kind, name):
-        index = mujoco.mj_name2id(model, kind, name)
-        if index < 0:
-            raise ValueError(f"the model has no element named {name!r}: not a crowd arena")
-        return index
-
-    names = ["robot"]
-    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"human_{len(names) - 1}") >= 0:
-        names.append(f"human_{len(names) - 1}")
-    qpos, geoms, sites = [], [], []
-    for name in names:
-        kind, _, index = name.partition("_")
-        suffix = f"_{index}" if index else ""
-        for axis in ("x", "y"):
-            joint = find(mujoco.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
-            qpos.append(model.jnt_qposadr[joint])
-        geoms.append(find(mujoco.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
-        sites.append(find(mujoco.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
-    return dict(qpos=np.array(qpos), geoms=np.array(geoms), sites=np.array(sites))
+    e = agent_elements(model)
+    return dict(qpos=np.array(e["qpos"]), geoms=np.array(e["geoms"]), sites=np.array(e["sites"]))
 
 
 def _check_size(size) -> None:

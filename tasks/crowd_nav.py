@@ -138,31 +138,11 @@ class Physics(mujoco.Physics):
             return layout
 
     def _build_layout(self):
-        model = self.model.ptr
-        names = ["robot"]
-        while mj.mj_name2id(model, mj.mjtObj.mjOBJ_BODY, f"human_{len(names) - 1}") >= 0:
-            names.append(f"human_{len(names) - 1}")
-        qpos, qvel, ctrl, geoms, sites = [], [], [], [], []
-
-        def find(kind_of_object, name):
-            index = mj.mj_name2id(model, kind_of_object, name)
-            if index < 0:
-                raise ValueError(f"the model has no element named {name!r}: not a crowd arena")
-            return index
-
-        for name in names:
-            kind, _, index = name.partition("_")
-            suffix = f"_{index}" if index else ""
-            for axis in ("x", "y"):
-                jnt = find(mj.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
-                qpos.append(model.jnt_qposadr[jnt])
-                qvel.append(model.jnt_dofadr[jnt])
-                ctrl.append(find(mj.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
-            geoms.append(find(mj.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
-            sites.append(find(mj.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
+        e = arena.agent_elements(self.model.ptr)
         return dict(
-            names=names, num_agents=len(names), qpos=_as_slice(qpos), qvel=_as_slice(qvel),
-            ctrl=_as_slice(ctrl), geoms=np.array(geoms), sites=np.array(sites),
+            names=e["names"], num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
+            qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]), geoms=np.array(e["geoms"]),
+            sites=np.array(e["sites"]),
         )
 
     # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
