@@ -249,3 +249,15 @@ def test_cached_next_values_equal_the_target_network(tmp_path):
         fresh = learner.target_net(x2, m2).numpy()
     np.testing.assert_allclose(learner.next_state_values(rows), fresh, rtol=1e-5, atol=1e-6)
     assert before.shape == (5,)
+
+
+def test_a_run_from_before_a_new_setting_resumes(tmp_path):
+    train(TrainConfig(policy="sarl", **dict(TINY, episodes=2)), tmp_path / "r", progress=False)
+    path = tmp_path / "r" / "checkpoint.pt"
+    data = torch.load(path, weights_only=True)
+    del data["config"]["scr_blend"]  # as written before the setting existed
+    save_torch(path, data)
+    policy = train(TrainConfig(policy="sarl", **TINY), tmp_path / "r", resume=True,
+                   progress=False)
+    assert policy is not None
+    assert "rl,3," in (tmp_path / "r" / "log.csv").read_text()

@@ -163,8 +163,8 @@ class TrainingRun:
                     "numpy": json.dumps(_np_global_state()),
                     "python": json.dumps(random.getstate())},
         })
-        for old in self.out.glob("memory_*.npz"):
-            if old != memory_path:
+        for old in [*self.out.glob("memory_*.npz"), self.out / "memory.npz"]:
+            if old != memory_path and old.is_file():
                 old.unlink()
 
     def load_checkpoint(self) -> None:
@@ -172,8 +172,12 @@ class TrainingRun:
         data = load_torch(path)
         if not isinstance(data, dict) or data.get("format") != TRAIN_CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an scr_mj training checkpoint")
-        diff = {k: (v, data["config"].get(k)) for k, v in self.config.to_dict().items()
-                if data["config"].get(k) != v and k not in RESUMABLE_CHANGES}
+        # A setting added after the run was written counts as its default then.
+        defaults = TrainConfig(policy=self.config.policy).to_dict()
+        saved = {**{k: defaults[k] for k in defaults if k not in data["config"]},
+                 **data["config"]}
+        diff = {k: (v, saved.get(k)) for k, v in self.config.to_dict().items()
+                if saved.get(k) != v and k not in RESUMABLE_CHANGES}
         if diff:
             raise ValueError(f"{path}: was written with other settings (now, then): {diff}")
         policy = ValuePolicy.from_checkpoint(data["policy"], source=str(path),
@@ -188,7 +192,9 @@ class TrainingRun:
         memory_path = self.out / data.get("memory_file", "memory.npz")
         if memory_path.is_file():
             self.memory.load(memory_path)
-            self.memory.pushes = int(memory_path.stem.split("_")[1])
+            # Named memory_<pushes>.npz (the first runs wrote memory.npz: count from 0).
+            stem = memory_path.stem
+            self.memory.pushes = int(stem.split("_")[1]) if "_" in stem else 0
             if len(self.memory) != data["memory_size"]:
                 raise ValueError(f"{memory_path}: holds {len(self.memory)} transitions, the "
                                  f"checkpoint expects {data['memory_size']}")
