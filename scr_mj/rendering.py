@@ -1393,6 +1393,24 @@ def write_snapshots(out, recordings: Sequence[Recording], renderer: FrameRendere
 # --------------------------------------------------------------------------------------------
 # The `render` command
 # --------------------------------------------------------------------------------------------
+def _overlay_choice(name: str, policies) -> Callable | None:
+    """The ``overlay`` argument of `record_episode` for ``--overlay NAME``.
+
+    Raises:
+        ValueError: for an overlay that a chosen policy does not draw.
+    """
+    if name == "auto":
+        return None
+    if name == "none":
+        return lambda policy, env: None
+    for policy in policies:
+        kinds = getattr(policy, "overlay_kinds", ())
+        if name not in kinds:
+            raise ValueError(f"policy {policy.name!r} draws no {name!r} overlay; its overlays: "
+                             f"{', '.join(('auto', 'none', *kinds))}")
+    return lambda policy, env: policy.overlay(env, kind=name)
+
+
 def add_render_parser(subparsers) -> None:
     """Registers the ``render`` sub-command on an argparse subparsers object."""
     from scr_mj import scenes
@@ -1427,6 +1445,9 @@ def add_render_parser(subparsers) -> None:
                    "with the trajectories so far, e.g. 6,9.2; a time after the (longest) "
                    "episode's end is an error")
     p.add_argument("--snapshots-only", action="store_true", help="write the stills only")
+    p.add_argument("--overlay", default="auto",
+                   help="what the policy draws about each human: auto (its default), none, or "
+                        "one of its overlays (e.g. attention for SARL, empowerment for SCR)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_render)
 
@@ -1523,13 +1544,15 @@ def cmd_render(args) -> int:
         if t > limit:
             raise ValueError(f"snapshot time {t:g} s is beyond the time limit ({limit:g} s)")
     policies = [make_policy(name, weights=weights) for name, weights in specs]
+    overlay = _overlay_choice(args.overlay, policies)
 
     # -- work -------------------------------------------------------------------------------
     from scr_mj.tasks import load
 
     env = load(args.task, task_kwargs={"phase": args.phase, "case": args.case,
                                        "dynamics": args.dynamics})
-    recordings = [record_episode(env, policy, args.case, task_name=args.task, name=label)
+    recordings = [record_episode(env, policy, args.case, overlay=overlay, task_name=args.task,
+                                 name=label)
                   for policy, (label, _) in zip(policies, specs, strict=True)]
     duration = max(r.duration for r in recordings)
     for t in times:  # the episodes' length is known only now; still nothing written

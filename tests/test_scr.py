@@ -62,3 +62,27 @@ def test_scr_trains_resumes_and_estimates_every_human(tmp_path):
     assert estimates.shape == (5,) and np.all(np.isfinite(estimates))
     with pytest.raises(ValueError, match="scr_blend"):
         TrainConfig(policy="scr", scr_blend="mean")
+
+
+def test_empowerment_overlay_grid_follows_the_humans_heading():
+    from scr_mj.policies.scr import _world_grid
+
+    presence = np.zeros(16)
+    presence[3] = 1.0  # cell ix 3, iy 0: ahead (+x) and to the right (-y) in the human frame
+    still = _world_grid(presence, np.array([0, 0, 0, 0, 0.3]), resolution=4)
+    expected = np.zeros((4, 4))
+    expected[0, 3] = 1.0  # heading 0: world frame = human frame (row 0 = lowest y)
+    np.testing.assert_array_equal(still, expected)
+    north = _world_grid(presence, np.array([0, 0, 0, 1.0, 0.3]), resolution=4)
+    expected = np.zeros((4, 4))
+    expected[3, 3] = 1.0  # walking north: ahead is +y, right is +x
+    np.testing.assert_array_equal(north, expected)
+
+
+def test_render_overlay_choice_is_checked(tmp_path, capsys):
+    from scr_mj.cli import main
+
+    code = main(["render", "--policy", "orca", "--overlay", "empowerment",
+                 "--out", str(tmp_path / "x.mp4"), "--quiet"])
+    assert code == 2
+    assert "no 'empowerment' overlay" in capsys.readouterr().err

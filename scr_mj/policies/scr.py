@@ -7,9 +7,11 @@ a checkpoint holds all four networks and renderers can show each human's estimat
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from scr_mj import empowerment
+from scr_mj import empowerment, state
 from scr_mj.policies.value import ValueConfig, ValuePolicy
 
 
@@ -35,15 +37,27 @@ class ScrPolicy(ValuePolicy):
             self.empowerment, observation["robot"], observation["humans"],
             observation["human_mask"])
 
-    def overlay(self, env):
-        """Rendering hook: each human's empowerment estimate as a label and a halo."""
+    overlay_kinds = ("empowerment", "attention")
+
+    def overlay(self, env, kind: str = "empowerment"):
+        """Rendering hook: each human's empowerment estimate (label and halo) over its
+        occupancy grid (the 4 x 4 cells around it, turned with its heading, blue where
+        occupied); ``kind="attention"``: SARL's attention weights instead."""
+        if kind == "attention":
+            return super().overlay(env, kind)
         from scr_mj import rendering
 
         obs = getattr(self, "_last_observation", None)
         if obs is None:
             return None
-        return rendering.overlays_from_values(self.human_empowerment(obs), obs["human_mask"],
-                                              fmt="E {:.2f}")
+        mask = obs["human_mask"]
+        labels = rendering.overlays_from_values(self.human_empowerment(obs), mask,
+                                                fmt="E {:.2f}")
+        grids = state.occupancy_maps(obs["humans"], mask, obs["robot"], include_robot=True)
+        return [dataclasses.replace(item, grid=_world_grid(grids[item.human, :16],
+                                                           obs["humans"][item.human]),
+                                    grid_extent=(-2.0, 2.0, -2.0, 2.0))
+                for item in labels]
 
     def checkpoint(self) -> dict:
         data = super().checkpoint()
@@ -62,4 +76,19 @@ class ScrPolicy(ValuePolicy):
 
     def config(self) -> dict:
         return {**super().config(), "empowerment": self.empowerment.config.to_dict()}
+
+
+def _world_grid(presence: np.ndarray, human: np.ndarray, resolution: int = 16) -> np.ndarray:
+    """A human's 4 x 4 presence cells (in its velocity frame) resampled on a world-aligned
+    `resolution` x `resolution` grid over +-2 m around it (rows: y up, columns: x)."""
+    psi = np.arctan2(human[3], human[2])
+    edges = (np.arange(resolution) + 0.5) / resolution * 4.0 - 2.0
+    dx, dy = np.meshgrid(edges, edges)  # world offsets of the fine cell centres
+    x = dx * np.cos(psi) + dy * np.sin(psi)
+    y = dy * np.cos(psi) - dx * np.sin(psi)
+    ix = np.floor(x / state.CELL_SIZE + state.CELL_NUM / 2).astype(int)
+    iy = np.floor(y / state.CELL_SIZE + state.CELL_NUM / 2).astype(int)
+    inside = (ix >= 0) & (ix < state.CELL_NUM) & (iy >= 0) & (iy < state.CELL_NUM)
+    cells = np.where(inside, state.CELL_NUM * iy + ix, 0)
+    return np.where(inside, presence[cells], 0.0)
 

@@ -152,7 +152,10 @@ class ValuePolicy(Policy):
                                                         pred.human_mask)
         return candidates[best].copy()
 
-    def overlay(self, env):
+    #: Overlays `overlay` can draw (``scr-mj render --overlay``).
+    overlay_kinds: tuple[str, ...] = ("attention",)
+
+    def overlay(self, env, kind: str = "attention"):
         """Rendering hook: SARL's attention weight of each human for the last decision."""
         from scr_mj import rendering
 
