@@ -120,6 +120,7 @@ def cmd_compare(args) -> int:
 def cmd_train(args) -> int:
     """Trains a value-based policy: ORCA imitation, then TD learning (resumable)."""
     import dataclasses
+    import json
     from pathlib import Path
 
     from scr_mj.training.config import TrainConfig
@@ -143,16 +144,10 @@ def cmd_train(args) -> int:
     config = TrainConfig.from_dict(settings)
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out {args.out!r} exists and is not a folder")
-    print("training", json_dumps(dataclasses.asdict(config)))
+    print("training", json.dumps(dataclasses.asdict(config), sort_keys=True))
     train(config, args.out, resume=args.resume, progress=not args.quiet)
     print(f"done: {Path(args.out) / 'policy.pt'}")
     return 0
-
-
-def json_dumps(data) -> str:
-    import json
-
-    return json.dumps(data, sort_keys=True)
 
 
 def cmd_plot(args) -> int:
