@@ -13,6 +13,30 @@ from torch import nn
 from scr_mj.state import SELF_FEATURES
 
 
+def _relu_back(grad: torch.Tensor, relu_out: torch.Tensor) -> torch.Tensor:
+    """The gradient through a ReLU, given the ReLU's output (one fused kernel)."""
+    return torch.ops.aten.threshold_backward(grad, relu_out, 0.0)
+
+
+class ValueNet(nn.Module):
+    """A value network: `forward` is the autograd definition; `infer` (values without
+    gradients) and `mse_grad` (the loss of a regression batch and its gradients) are the fast
+    paths decisions and training use. Networks may override them with hand-derived versions
+    that give the same numbers (to float rounding)."""
+
+    def infer(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self(x, mask)
+
+    def mse_grad(self, x: torch.Tensor, mask: torch.Tensor, y: torch.Tensor) -> float:
+        """Sets each parameter's ``.grad`` to d/dp mean((V(x) - y)^2); returns that loss."""
+        loss = nn.functional.mse_loss(self(x, mask), y)
+        for p in self.parameters():
+            p.grad = None
+        loss.backward()
+        return float(loss.detach())
+
+
 def mlp(input_dim: int, dims: list[int], last_relu: bool = False) -> nn.Sequential:
     """Linear layers with a ReLU after each but the last (and after the last if asked)."""
     layers: list[nn.Module] = []
@@ -24,7 +48,7 @@ def mlp(input_dim: int, dims: list[int], last_relu: bool = False) -> nn.Sequenti
     return nn.Sequential(*layers)
 
 
-class CadrlNet(nn.Module):
+class CadrlNet(ValueNet):
     """CADRL: one MLP 13 -> 150 -> 100 -> 100 -> 1 on a single human's row; with several
     humans the value is the minimum over them (CrowdNav's multi-human CADRL at test time)."""
 
@@ -37,7 +61,7 @@ class CadrlNet(nn.Module):
         return values.masked_fill(~mask, float("inf")).min(dim=1).values
 
 
-class LstmRlNet(nn.Module):
+class LstmRlNet(ValueNet):
     """LSTM-RL: humans sorted by decreasing distance (closest last) through an LSTM(F -> 50)
     from zero state; then [self-state, h_n] -> 150 -> 100 -> 100 -> 1."""
 
@@ -64,7 +88,7 @@ class LstmRlNet(nn.Module):
         return self.value(torch.cat([x[:, 0, :SELF_FEATURES], h], dim=1)).squeeze(-1)
 
 
-class SarlNet(nn.Module):
+class SarlNet(ValueNet):
     """SARL: e_i = mlp1(x_i) (F -> 150 -> 100, ReLU), h_i = mlp2(e_i) (-> 100 -> 50), scores
     from [e_i, mean_j e_j] (200 -> 100 -> 100 -> 1), softmax weights over the humans present,
     crowd feature c = sum_i w_i h_i, value mlp3([self-state, c]) (56 -> 150 -> 100 -> 100 -> 1).
@@ -76,6 +100,11 @@ class SarlNet(nn.Module):
     the score network's first layer acts on [e_i, mean e] as W_e e_i + W_g mean_e, the second
     term computed once per sample; and the last (linear) layer of mlp2 commutes with the
     weighted sum: sum_i w_i (W h_i + b) = W (sum_i w_i h_i) + (sum_i w_i) b.
+
+    `infer` and `mse_grad` are this forward pass and its backward pass written out by hand
+    (tests check them against autograd): about 2x faster than autograd at the sizes of a
+    decision (81 x 5 rows) and of a training batch (100 x 5), where per-operation overhead
+    rivals the matrix products.
     """
 
     def __init__(self, input_dim: int = 13):
@@ -103,6 +132,102 @@ class SarlNet(nn.Module):
         crowd = (torch.einsum("bh,bhf->bf", weights, h) @ last.weight.T
                  + weights.sum(dim=1, keepdim=True) * last.bias)
         return self.mlp3(torch.cat([x[:, 0, :SELF_FEATURES], crowd], dim=1)).squeeze(-1)
+
+
+    # -- hand-derived passes --------------------------------------------------------------------
+    def _layers(self):
+        return (self.mlp1[0], self.mlp1[2], self.attention[0], self.attention[2],
+                self.attention[4], self.mlp2[0], self.mlp2[2], self.mlp3[0], self.mlp3[2],
+                self.mlp3[4], self.mlp3[6])
+
+    @torch.no_grad()
+    def _forward_cache(self, x: torch.Tensor, mask: torch.Tensor) -> dict:
+        """The forward pass of `forward`, keeping what the backward pass needs."""
+        (l11, l12, a0, a1, a2, l21, l22, l31, l32, l33, l34) = self._layers()
+        batch, humans, features = x.shape
+        n = batch * humans
+        rows = x.reshape(n, features)
+        r1 = torch.addmm(l11.bias, rows, l11.weight.t()).relu_()
+        e = torch.addmm(l12.bias, r1, l12.weight.t()).relu_()  # (N, 100)
+        m = mask.to(x.dtype)
+        mean_w = m / m.sum(dim=1, keepdim=True).clamp_(min=1.0)  # (B, H)
+        global_e = torch.bmm(mean_w[:, None], e.view(batch, humans, -1))[:, 0]
+        w_e, w_g = a0.weight[:, :100], a0.weight[:, 100:]
+        g_term = torch.addmm(a0.bias, global_e, w_g.t())  # (B, 100)
+        t0 = torch.mm(e, w_e.t()).view(batch, humans, -1).add_(g_term[:, None]).relu_()
+        t0 = t0.view(n, -1)
+        t1 = torch.addmm(a1.bias, t0, a1.weight.t()).relu_()
+        scores = torch.addmm(a2.bias, t1, a2.weight.t()).view(batch, humans)
+        scores = scores.masked_fill_(~mask, float("-inf"))
+        weights = torch.softmax(scores, dim=1).nan_to_num_(0.0)
+        h1 = torch.addmm(l21.bias, e, l21.weight.t()).relu_()  # (N, 100)
+        crowd_h = torch.bmm(weights[:, None], h1.view(batch, humans, -1))[:, 0]  # (B, 100)
+        weight_sum = weights.sum(dim=1, keepdim=True)
+        crowd = torch.addmm(weight_sum * l22.bias, crowd_h, l22.weight.t())
+        z = torch.cat([x[:, 0, :SELF_FEATURES], crowd], dim=1)
+        u1 = torch.addmm(l31.bias, z, l31.weight.t()).relu_()
+        u2 = torch.addmm(l32.bias, u1, l32.weight.t()).relu_()
+        u3 = torch.addmm(l33.bias, u2, l33.weight.t()).relu_()
+        v = torch.addmm(l34.bias, u3, l34.weight.t())[:, 0]
+        self.last_weights = weights
+        return dict(rows=rows, r1=r1, e=e, mean_w=mean_w, global_e=global_e, t0=t0, t1=t1,
+                    weights=weights, h1=h1, crowd_h=crowd_h, weight_sum=weight_sum, z=z,
+                    u1=u1, u2=u2, u3=u3, v=v, shape=(batch, humans))
+
+    def infer(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return self._forward_cache(x, mask)["v"]
+
+    @torch.no_grad()
+    def mse_grad(self, x: torch.Tensor, mask: torch.Tensor, y: torch.Tensor) -> float:
+        (l11, l12, a0, a1, a2, l21, l22, l31, l32, l33, l34) = self._layers()
+        c = self._forward_cache(x, mask)
+        batch, humans = c["shape"]
+        diff = c["v"] - y
+        loss = float(torch.dot(diff, diff)) / batch
+        grads = {}
+
+        def linear_back(layer, d_out, inp, relu_out=None, need_input=True):
+            """Weight and bias grads of `layer` for output grad `d_out` and input `inp`;
+            returns the input's grad, through the ReLU whose output `relu_out` was `inp`."""
+            grads[layer] = (torch.mm(d_out.t(), inp), d_out.sum(dim=0))
+            if not need_input:
+                return None
+            d_in = torch.mm(d_out, layer.weight)
+            return d_in if relu_out is None else _relu_back(d_in, relu_out)
+
+        dv = (diff * (2.0 / batch))[:, None]
+        du3 = linear_back(l34, dv, c["u3"], c["u3"])
+        du2 = linear_back(l33, du3, c["u2"], c["u2"])
+        du1 = linear_back(l32, du2, c["u1"], c["u1"])
+        grads[l31] = (torch.mm(du1.t(), c["z"]), du1.sum(dim=0))
+        d_crowd = torch.mm(du1, l31.weight[:, SELF_FEATURES:])  # (B, 50)
+        grads[l22] = (torch.mm(d_crowd.t(), c["crowd_h"]), (d_crowd * c["weight_sum"]).sum(0))
+        d_crowd_h = torch.mm(d_crowd, l22.weight)  # (B, 100)
+        d_weight_sum = torch.mv(d_crowd, l22.bias)  # (B,)
+        weights, h1 = c["weights"], c["h1"]
+        h1_3 = h1.view(batch, humans, -1)
+        d_weights = torch.bmm(h1_3, d_crowd_h[:, :, None])[:, :, 0] + d_weight_sum[:, None]
+        d_scores = weights * (d_weights - (weights * d_weights).sum(dim=1, keepdim=True))
+        d_h1 = (weights[:, :, None] * d_crowd_h[:, None]).view(-1, h1.shape[1])
+        d_h1 = _relu_back(d_h1, h1)
+        dt1 = linear_back(a2, d_scores.reshape(-1, 1), c["t1"], c["t1"])
+        dt0 = linear_back(a1, dt1, c["t0"], c["t0"])
+        e = c["e"]
+        w_e, w_g = a0.weight[:, :100], a0.weight[:, 100:]
+        d_g_term = dt0.view(batch, humans, -1).sum(dim=1)  # (B, 100)
+        grads[a0] = (torch.cat([torch.mm(dt0.t(), e), torch.mm(d_g_term.t(), c["global_e"])],
+                               dim=1), d_g_term.sum(dim=0))
+        d_global = torch.mm(d_g_term, w_g)  # (B, 100)
+        de = torch.mm(dt0, w_e)
+        de.addmm_(d_h1, l21.weight)
+        grads[l21] = (torch.mm(d_h1.t(), e), d_h1.sum(dim=0))
+        de.view(batch, humans, -1).add_(c["mean_w"][:, :, None] * d_global[:, None])
+        de = _relu_back(de, e)
+        dr1 = linear_back(l12, de, c["r1"], c["r1"])
+        linear_back(l11, dr1, c["rows"], need_input=False)
+        for layer, (dw, db) in grads.items():
+            layer.weight.grad, layer.bias.grad = dw, db
+        return loss
 
 
 NETWORKS = {"cadrl": CadrlNet, "lstm_rl": LstmRlNet, "sarl": SarlNet}

@@ -48,6 +48,23 @@ def test_sarl_rearranged_forward_equals_the_textbook_one():
     torch.testing.assert_close(net.last_weights, w)
 
 
+@pytest.mark.parametrize("net_class,features", [(SarlNet, 13), (SarlNet, 61), (LstmRlNet, 13),
+                                                (CadrlNet, 13)])
+def test_fast_passes_equal_autograd(net_class, features):
+    """`infer` and `mse_grad` (hand-derived for SARL) give autograd's values and gradients."""
+    torch.manual_seed(3)
+    net = net_class(features).double()
+    x = torch.randn(16, 5, features, dtype=torch.double)
+    mask = torch.rand(16, 5) > 0.3
+    mask[:, 0] = True
+    y = torch.randn(16, dtype=torch.double)
+    loss = torch.nn.functional.mse_loss(net(x, mask), y)
+    reference = torch.autograd.grad(loss, list(net.parameters()))
+    assert net.mse_grad(x, mask, y) == pytest.approx(loss.detach().item(), rel=1e-12)
+    for (name, p), g in zip(net.named_parameters(), reference):
+        torch.testing.assert_close(p.grad, g, rtol=1e-9, atol=1e-12, msg=name)
+    torch.testing.assert_close(net.infer(x, mask), net(x, mask).detach())
+
 def test_cadrl_is_the_minimum_over_humans():
     torch.manual_seed(2)
     net = CadrlNet(13)

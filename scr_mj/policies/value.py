@@ -122,8 +122,7 @@ class ValuePolicy(Policy):
         squeeze = x.ndim == 2
         if squeeze:
             x, m = x[None], m[None]
-        with torch.no_grad():
-            v = self.net(x, m).numpy()
+        v = self.net.infer(x, m).numpy()
         return v[0] if squeeze else v
 
     # -- acting -----------------------------------------------------------------------------

@@ -18,8 +18,8 @@ import copy
 
 import numpy as np
 import torch
-from torch import nn
 
+from scr_mj.networks import ValueNet
 from scr_mj.training.memory import ReplayMemory
 
 VALUE_BLOCK = 1024
@@ -35,7 +35,7 @@ class ValueLearner:
         batch_size: transitions per step.
     """
 
-    def __init__(self, net: nn.Module, memory: ReplayMemory, rng: np.random.Generator,
+    def __init__(self, net: ValueNet, memory: ReplayMemory, rng: np.random.Generator,
                  batch_size: int = 100):
         self.net = net
         self.target_net = copy.deepcopy(net)
@@ -46,7 +46,6 @@ class ValueLearner:
         self.rng = rng
         self.batch_size = batch_size
         self.optimizer: torch.optim.Optimizer | None = None
-        self.loss_fn = nn.MSELoss()
         blocks = -(-memory.capacity // VALUE_BLOCK)
         self._next_values = np.zeros(blocks * VALUE_BLOCK, np.float32)
         self._value_stamps = np.full(blocks * VALUE_BLOCK, -1, np.int64)
@@ -74,7 +73,7 @@ class ValueLearner:
                 continue
             x, mask = self._block_tensors(block)
             with torch.no_grad():
-                self._next_values[rows] = self.target_net(x, mask).numpy()
+                self._next_values[rows] = self.target_net.infer(x, mask).numpy()
             self._value_stamps[rows] = stamps
             self._block_target[block] = self._target_version
         return self._next_values[idx]
@@ -118,11 +117,9 @@ class ValueLearner:
         x, mask = self.tensors(idx)
         # The networks have no dropout or batch norm: train/eval modes would change nothing
         # (and switching them costs ~1 ms a step).
-        loss = self.loss_fn(self.net(x, mask), y)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        loss = self.net.mse_grad(x, mask, y)
         self.optimizer.step()
-        return float(loss.detach())
+        return loss
 
     def optimize(self, num_batches: int) -> float:
         """`num_batches` steps on uniformly drawn batches; returns the mean loss."""

@@ -325,8 +325,7 @@ class TrainingRun:
         """CrowdNav's TD targets: r + discount * V_target(s') computed now, stored fixed."""
         x, m = self.policy.features(arrays["next_robot"], arrays["next_humans"],
                                     arrays["next_mask"])
-        with torch.no_grad():
-            v = self.learner.target_net(x, m).numpy()
+        v = self.learner.target_net.infer(x, m).numpy()
         arrays = dict(arrays)
         arrays["target"] = (arrays["reward"] + arrays["discount"] * v * ~arrays["done"]).astype(
             np.float32)
