@@ -5,9 +5,10 @@ call), the time of one RL training episode (1 sampled episode + 100 batches of 1
 episodes), the GFLOP/s a training batch achieves (forward + backward matrix FLOPs counted by
 torch's FlopCounterMode) beside the GFLOP/s of a large matrix product in the same process, and
 the projected time of the full default schedule (3000 demonstrations, 50 imitation epochs,
-10,000 RL episodes).
+10,000 RL episodes). Row ``scr_fast`` is SCR's faster schedule (`SCHEDULES`); its RL episode
+includes the amortised recomputation of the snapshot bonus of a full replay memory.
 
-    python benchmarks/train_speed.py [--policies sarl,cadrl,lstm_rl] [--episodes 30]
+    python benchmarks/train_speed.py [--policies sarl,cadrl,lstm_rl,scr,scr_fast] [--episodes 30]
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from scr_mj.evaluation import run_episode
-from scr_mj.training.config import TrainConfig
+from scr_mj.training.config import SCHEDULES, TrainConfig
 from scr_mj.training.run import TrainingRun, transitions
 
 
@@ -36,16 +37,39 @@ def matmul_gflops(threads: int, n: int = 2048, reps: int = 10) -> float:
 
 
 def batch_flops(run: TrainingRun) -> float:
-    """Matrix FLOPs of one training step (forward and backward)."""
-    idx = run.memory.sample(run.config.batch_size, run.sample_rng)
+    """Matrix FLOPs of one training step (forward and backward), averaged over a schedule
+    cycle of SCR's faster schedule (its empowerment step runs on every k-th batch only)."""
+    steps = getattr(run.learner, "empowerment_every", 1)
     with FlopCounterMode(display=False) as counter:
-        run.learner.step(idx)
-    return float(counter.get_total_flops())
+        for _ in range(steps):
+            run.learner.step(run.memory.sample(run.config.batch_size, run.sample_rng))
+    return float(counter.get_total_flops()) / steps
 
 
-def measure(policy: str, episodes: int, threads: int, demos: int) -> dict:
+#: Benchmark rows: name -> (policy, training settings).
+ROWS = {"sarl": ("sarl", {}), "cadrl": ("cadrl", {}), "lstm_rl": ("lstm_rl", {}),
+        "scr": ("scr", {}), "scr_fast": ("scr", SCHEDULES["scr_fast"])}
+
+
+def snapshot_refresh_per_episode(run: TrainingRun) -> float:
+    """Seconds per RL episode spent recomputing the snapshot bonus of a full memory (SCR's
+    faster schedule), amortised over the snapshot period; 0 for the other learners."""
+    learner = run.learner
+    if getattr(learner, "bonus_source", None) != "snapshot":
+        return 0.0
+    idx = np.arange(len(run.memory))
+    learner.take_snapshot()
+    start = time.perf_counter()
+    learner._bonus.get(idx)
+    per_row = (time.perf_counter() - start) / len(idx)
+    c = run.config
+    return per_row * c.capacity * c.batches_per_episode / c.bonus_refresh
+
+
+def measure(row: str, episodes: int, threads: int, demos: int) -> dict:
+    policy, settings = ROWS[row]
     config = TrainConfig(policy=policy, il_episodes=demos, il_epochs=1, episodes=0,
-                         val_every=0, torch_threads=threads, workers=2)
+                         val_every=0, torch_threads=threads, workers=2, **settings)
     with tempfile.TemporaryDirectory() as tmp:
         run = TrainingRun(config, tmp, progress=False)
         start = time.perf_counter()
@@ -82,7 +106,8 @@ def measure(policy: str, episodes: int, threads: int, demos: int) -> dict:
         run.learner.optimize(config.batches_per_episode)
         batch_time = (time.perf_counter() - start) / config.batches_per_episode
         flops = batch_flops(run)
-    episode = float(np.median(times))
+        refresh = snapshot_refresh_per_episode(run)
+    episode = float(np.median(times)) + refresh
     full = (demo_time * 3000 + epoch_time * 50 * 3000 * 45 + episode * 10_000) / 60
     return dict(decision_ms=decision * 1e3, episode_s=episode, steps=float(np.mean(steps)),
                 batch_ms=batch_time * 1e3, gflop=flops / 1e9, gflops=flops / batch_time / 1e9,
@@ -91,11 +116,13 @@ def measure(policy: str, episodes: int, threads: int, demos: int) -> dict:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policies", default="sarl,cadrl,lstm_rl")
+    parser.add_argument("--policies", default="sarl,cadrl,lstm_rl,scr,scr_fast",
+                        help=f"rows among {','.join(ROWS)} (scr_fast: SCR's faster schedule)")
     parser.add_argument("--episodes", type=int, default=30, help="RL episodes measured")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: "
                         "the training default, TrainConfig.torch_threads)")
-    parser.add_argument("--demos", type=int, default=60, help="demonstrations measured")
+    parser.add_argument("--demos", type=int, default=300, help="demonstrations measured "
+                        "(enough to amortise the worker processes' start)")
     args = parser.parse_args()
     threads = args.threads or TrainConfig().torch_threads
     peak1, peak2 = matmul_gflops(1), matmul_gflops(2)
@@ -103,12 +130,17 @@ def main():
     print(f"torch threads for training: {threads}")
     print(f"{'policy':<8} {'decision':>9} {'RL episode':>11} {'steps':>6} {'batch':>8} "
           f"{'GFLOP/batch':>12} {'GFLOP/s':>8} {'full schedule':>14}")
-    for policy in args.policies.split(","):
+    rows = args.policies.split(",")
+    unknown = [r for r in rows if r not in ROWS]
+    if unknown:
+        parser.error(f"unknown row(s) {unknown}; choose from {','.join(ROWS)}")
+    for policy in rows:
         r = measure(policy, args.episodes, threads, args.demos)
         print(f"{policy:<8} {r['decision_ms']:>7.2f}ms {r['episode_s']:>10.3f}s "
               f"{r['steps']:>6.1f} {r['batch_ms']:>6.2f}ms {r['gflop']:>12.3f} "
               f"{r['gflops']:>8.1f} {r['full_min']:>11.0f} min")
-    print("targets (SARL): decision <= 2 ms, RL episode <= 0.4 s, full schedule <= 75 min")
+    print("targets: SARL decision <= 2 ms, RL episode <= 0.4 s, full schedule <= 75 min; "
+          "SCR RL episode <= 1.0 s")
 
 
 if __name__ == "__main__":

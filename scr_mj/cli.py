@@ -123,14 +123,24 @@ def cmd_train(args) -> int:
     import json
     from pathlib import Path
 
-    from scr_mj.training.config import TrainConfig
+    from scr_mj.training.config import SCHEDULES, TrainConfig
     from scr_mj.training.run import train
 
-    settings = TrainConfig.from_file(args.config).to_dict() if args.config else {}
+    if args.schedule not in SCHEDULES:
+        raise ValueError(f"--schedule must be one of {tuple(SCHEDULES)}, got "
+                         f"{args.schedule!r}")
+    settings = dict(SCHEDULES[args.schedule])
+    if args.config:
+        settings.update(TrainConfig.read_settings(args.config))
     # An existing run's own config is the base when resuming without --config.
     saved = Path(args.out) / "config.json"
     if args.resume and not args.config and saved.is_file():
-        settings = TrainConfig.from_file(saved).to_dict()
+        settings = TrainConfig.read_settings(saved)
+        if args.schedule != "default":
+            settings.update(SCHEDULES[args.schedule])  # the checkpoint check catches changes
+    if "policy" in settings and settings["policy"] != args.policy:
+        raise ValueError(f"--policy {args.policy} differs from the config's "
+                         f"{settings['policy']!r}")
     overrides = {
         "policy": args.policy, "seed": args.seed, "il_episodes": args.il_episodes,
         "il_epochs": args.il_epochs, "episodes": args.episodes, "dynamics": args.dynamics,
@@ -138,9 +148,6 @@ def cmd_train(args) -> int:
         "robot_visible": False if args.invisible else None,
     }
     settings.update({k: v for k, v in overrides.items() if v is not None})
-    if args.policy != settings.get("policy", args.policy):
-        raise ValueError(f"--policy {args.policy} differs from the config's "
-                         f"{settings['policy']!r}")
     config = TrainConfig.from_dict(settings)
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out {args.out!r} exists and is not a folder")
@@ -231,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", required=True, help="run folder (checkpoints, logs, weights)")
     train.add_argument("--seed", type=int)
     train.add_argument("--config", help="TOML or JSON file of TrainConfig settings")
+    train.add_argument("--schedule", default="default",
+                       help="named settings under the config file's: default (the paper's) "
+                            "or scr_fast (SCR's faster schedule)")
     train.add_argument("--il-episodes", type=int, help="ORCA demonstration episodes")
     train.add_argument("--il-epochs", type=int, help="imitation epochs")
     train.add_argument("--episodes", type=int, help="RL training episodes")

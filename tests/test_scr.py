@@ -86,3 +86,47 @@ def test_render_overlay_choice_is_checked(tmp_path, capsys):
                  "--out", str(tmp_path / "x.mp4"), "--quiet"])
     assert code == 2
     assert "no 'empowerment' overlay" in capsys.readouterr().err
+
+
+SNAPSHOT = dict(policy="scr", il_episodes=4, il_epochs=1, episodes=4, batches_per_episode=3,
+                batch_size=8, val_every=0, checkpoint_every=2, workers=1, capacity=500,
+                torch_threads=1, scr_bonus="snapshot", empowerment_every=2, bonus_refresh=4)
+
+
+def test_faster_schedule_resumes_to_the_same_weights(tmp_path):
+    whole = train(TrainConfig(**SNAPSHOT), tmp_path / "whole", progress=False)
+    train(TrainConfig(**dict(SNAPSHOT, episodes=2)), tmp_path / "parts", progress=False)
+    parts = train(TrainConfig(**SNAPSHOT), tmp_path / "parts", resume=True, progress=False)
+    for a, b in zip([*whole.net.parameters(), *whole.empowerment.parameters()],
+                    [*parts.net.parameters(), *parts.empowerment.parameters()], strict=True):
+        assert torch.equal(a, b)
+
+
+def test_faster_schedule_steps_empowerment_every_k_and_caches_the_snapshot_bonus(tmp_path):
+    from scr_mj.training.run import TrainingRun
+
+    run = TrainingRun(TrainConfig(**dict(SNAPSHOT, episodes=0, il_epochs=0)), tmp_path,
+                      progress=False)
+    run._demonstrations()
+    learner = run.learner
+    learner.set_learning_rate(1e-3)
+    changed = []
+    for _ in range(5):
+        before = [p.clone() for p in learner.empowerment.nets.parameters()]
+        learner.step(learner.memory.sample(8, learner.rng))
+        changed.append(not all(torch.equal(a, b) for a, b in
+                               zip(before, learner.empowerment.nets.parameters())))
+    assert changed == [True, False, True, False, True]
+    # Steps 0 and 4 took snapshots: the snapshot holds the networks as they were at step 4.
+    assert learner.snapshot_version == 2
+    idx = np.arange(len(learner.memory))
+    cached = learner._bonus.get(idx)
+    assert np.array_equal(cached, learner._bonus.get(idx))  # served from the cache
+    learner._bonus.invalidate()
+    assert np.array_equal(cached, learner._bonus.get(idx))  # same draws when recomputed
+    learner.take_snapshot()  # new networks, new values
+    assert not np.array_equal(cached, learner._bonus.get(idx))
+    with pytest.raises(ValueError, match="scr_bonus"):
+        TrainConfig(policy="scr", scr_bonus="fresh")
+    with pytest.raises(ValueError, match="empowerment_every"):
+        TrainConfig(policy="scr", empowerment_every=0)

@@ -278,3 +278,31 @@ def test_a_run_from_before_a_new_setting_resumes(tmp_path):
                    progress=False)
     assert policy is not None
     assert "rl,3," in (tmp_path / "r" / "log.csv").read_text()
+
+
+def test_train_cli_builds_the_config_from_schedule_file_and_flags(tmp_path, monkeypatch,
+                                                                   capsys):
+    from scr_mj import cli
+    from scr_mj.training import run as run_module
+
+    built = {}
+    monkeypatch.setattr(run_module, "train", lambda config, out, **kw: built.update(c=config))
+    settings = tmp_path / "s.toml"
+    settings.write_text("il_episodes = 7\nbonus_refresh = 300\n")
+    # The policy's own defaults still apply to settings the file leaves out (CADRL: 1 human).
+    cli.main(["train", "--policy", "cadrl", "--out", str(tmp_path / "a"), "--config",
+              str(settings), "--episodes", "3"])
+    c = built["c"]
+    assert (c.policy, c.human_num, c.il_episodes, c.episodes) == ("cadrl", 1, 7, 3)
+    cli.main(["train", "--policy", "scr", "--out", str(tmp_path / "b"), "--schedule",
+              "scr_fast", "--config", str(settings)])
+    c = built["c"]
+    assert (c.scr_bonus, c.empowerment_every, c.bonus_refresh) == ("snapshot", 10, 300)
+    capsys.readouterr()
+    assert cli.main(["train", "--policy", "scr", "--out", str(tmp_path / "c"), "--schedule",
+                     "quick"]) == 2
+    assert "--schedule must be one of" in capsys.readouterr().err
+    settings.write_text('policy = "sarl"\n')
+    assert cli.main(["train", "--policy", "ib", "--out", str(tmp_path / "d"), "--config",
+                     str(settings)]) == 2
+    assert "differs from the config's 'sarl'" in capsys.readouterr().err

@@ -10,6 +10,14 @@ import tomllib
 
 from scr_mj import atomic
 
+#: Named sets of settings (``scr-mj train --schedule NAME``); the defaults are the paper's.
+#: ``scr_fast``: SCR's empowerment networks trained on every 10th batch, the value-target
+#: bonus from a snapshot of them taken every 5000 steps (`scr_mj.training.scr`).
+SCHEDULES = {
+    "default": {},
+    "scr_fast": {"empowerment_every": 10, "scr_bonus": "snapshot", "bonus_refresh": 5000},
+}
+
 
 @dataclasses.dataclass
 class TrainConfig:
@@ -49,6 +57,15 @@ class TrainConfig:
         scr_blend: how SCR blends the humans' empowerment into the value targets: ``code``,
             ``additive`` or ``paper_eq7`` (`scr_mj.training.scr`).
         scr_beta: the blend weight (None: 0.1 for code/additive, 0.25 for paper_eq7).
+        empowerment_every: SCR's empowerment networks take their training step on every
+            k-th optimiser step (1: on every batch, the SCR code's schedule).
+        scr_bonus: where SCR's value-target bonus comes from: ``live`` (the SCR code): the
+            current empowerment networks' estimate on the batch (a forward pass of its own on
+            batches without an empowerment step); ``snapshot``: each memory row's bonus from
+            a copy of the empowerment networks taken every `bonus_refresh` optimiser steps,
+            cached per row like V_target (a target network for the bonus term).
+        bonus_refresh: optimiser steps between the snapshots of ``snapshot`` (5000: every 50
+            RL episodes, the target network's period).
         empowerment: preset of the empowerment networks (`EmpowermentConfig.preset`):
             ``scr_mj`` (default: Gaussian transition, actions bounded before it, one
             interaction layer; the code's networks otherwise) because with the code's and the
@@ -86,6 +103,9 @@ class TrainConfig:
     checkpoint_every: int = 250
     scr_blend: str = "code"
     scr_beta: float | None = None
+    empowerment_every: int = 1
+    scr_bonus: str = "live"
+    bonus_refresh: int = 5000
     empowerment: str = "scr_mj"
     workers: int = 2
     torch_threads: int = 2
@@ -106,7 +126,8 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("batches_per_episode", "batch_size", "target_update", "capacity",
-                     "checkpoint_every", "workers", "torch_threads", "epsilon_decay"):
+                     "checkpoint_every", "workers", "torch_threads", "epsilon_decay",
+                     "empowerment_every", "bonus_refresh"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
         for name in ("il_lr", "rl_lr"):
@@ -115,7 +136,11 @@ class TrainConfig:
         for name in ("epsilon_start", "epsilon_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
-        from scr_mj.training.scr import BLENDS
+        from scr_mj.training.scr import BLENDS, BONUS_SOURCES
+
+        if self.scr_bonus not in BONUS_SOURCES:
+            raise ValueError(f"scr_bonus must be one of {BONUS_SOURCES}, got "
+                             f"{self.scr_bonus!r}")
 
         if self.scr_blend not in BLENDS:
             raise ValueError(f"scr_blend must be one of {BLENDS}, got {self.scr_blend!r}")
@@ -152,6 +177,12 @@ class TrainConfig:
     @classmethod
     def from_file(cls, path) -> TrainConfig:
         """Reads a TOML or JSON file of settings (any subset of the fields)."""
+        return cls.from_dict(cls.read_settings(path), source=str(path))
+
+    @classmethod
+    def read_settings(cls, path) -> dict:
+        """The settings a TOML or JSON file names (unresolved: the policy's defaults are
+        filled in only when a config is built), checked to be known fields."""
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"config file {str(path)!r} does not exist")
@@ -160,4 +191,10 @@ class TrainConfig:
             data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
         except (tomllib.TOMLDecodeError, json.JSONDecodeError) as error:
             raise ValueError(f"config file {str(path)!r} is malformed: {error}") from None
-        return cls.from_dict(data, source=str(path))
+        if not isinstance(data, dict):
+            raise ValueError(f"config file {str(path)!r} does not hold a table of settings")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown training setting(s) {unknown}")
+        return data

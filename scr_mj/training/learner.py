@@ -25,6 +25,53 @@ from scr_mj.training.memory import ReplayMemory
 VALUE_BLOCK = 1024
 
 
+def _padded(array: np.ndarray, rows: slice) -> np.ndarray:
+    """array[rows], zero rows appended where the slice runs past the end."""
+    part = array[rows]
+    missing = rows.stop - rows.start - len(part)
+    if missing:
+        part = np.concatenate([part, np.zeros((missing, *part.shape[1:]), part.dtype)])
+    return part
+
+
+class BlockCache:
+    """Per-memory-row values of a function that changes only at known moments (a target
+    network, a snapshot of networks), computed in fixed blocks of `VALUE_BLOCK` rows.
+
+    A block is recomputed when `invalidate` was called since its values were computed or
+    when one of its rows was overwritten (the memory's stamps). Blocks are always full (rows
+    past the capacity are zeros), so a row's value never depends on when it was computed.
+
+    Args:
+        memory: the replay memory whose rows are cached.
+        compute: maps a slice of VALUE_BLOCK rows to their values (VALUE_BLOCK,).
+    """
+
+    def __init__(self, memory: ReplayMemory, compute):
+        self.memory = memory
+        self.compute = compute
+        blocks = -(-memory.capacity // VALUE_BLOCK)
+        self.values = np.zeros(blocks * VALUE_BLOCK, np.float32)
+        self.stamps = np.full(blocks * VALUE_BLOCK, -1, np.int64)
+        self.block_version = np.full(blocks, -1, np.int64)
+        self.version = 0
+
+    def invalidate(self) -> None:
+        self.version += 1
+
+    def get(self, idx: np.ndarray) -> np.ndarray:
+        for block in np.unique(idx // VALUE_BLOCK):
+            rows = slice(block * VALUE_BLOCK, (block + 1) * VALUE_BLOCK)
+            stamps = _padded(self.memory.stamp, rows)
+            if (self.block_version[block] == self.version
+                    and np.array_equal(self.stamps[rows], stamps)):
+                continue
+            self.values[rows] = self.compute(rows)
+            self.stamps[rows] = stamps
+            self.block_version[block] = self.version
+        return self.values[idx]
+
+
 class ValueLearner:
     """Optimises `net` on batches of `memory`.
 
@@ -46,11 +93,7 @@ class ValueLearner:
         self.rng = rng
         self.batch_size = batch_size
         self.optimizer: torch.optim.Optimizer | None = None
-        blocks = -(-memory.capacity // VALUE_BLOCK)
-        self._next_values = np.zeros(blocks * VALUE_BLOCK, np.float32)
-        self._value_stamps = np.full(blocks * VALUE_BLOCK, -1, np.int64)
-        self._block_target = np.full(blocks, -1, np.int64)
-        self._target_version = 0
+        self._next_values = BlockCache(memory, self._next_value_block)
 
     def set_learning_rate(self, lr: float) -> None:
         """A new SGD optimiser (momentum 0.9), as CrowdNav makes one per phase."""
@@ -59,36 +102,17 @@ class ValueLearner:
 
     def update_target(self) -> None:
         self.target_net.load_state_dict(self.net.state_dict())
-        self._target_version += 1  # every cached V_target is stale
+        self._next_values.invalidate()
 
     def next_state_values(self, idx: np.ndarray) -> np.ndarray:
         """V_target(s_t+1) of the transitions `idx`, from the block cache."""
-        m = self.memory
-        for block in np.unique(idx // VALUE_BLOCK):
-            rows = slice(block * VALUE_BLOCK, (block + 1) * VALUE_BLOCK)
-            stamps = m.stamp[rows] if rows.stop <= m.capacity else np.concatenate(
-                [m.stamp[rows], np.zeros(rows.stop - m.capacity, np.int64)])
-            if (self._block_target[block] == self._target_version
-                    and np.array_equal(self._value_stamps[rows], stamps)):
-                continue
-            x, mask = self._block_tensors(block)
-            with torch.no_grad():
-                self._next_values[rows] = self.target_net.infer(x, mask).numpy()
-            self._value_stamps[rows] = stamps
-            self._block_target[block] = self._target_version
-        return self._next_values[idx]
+        return self._next_values.get(idx)
 
-    def _block_tensors(self, block: int):
-        """The next-state inputs of one full block of rows (zero rows past the capacity)."""
+    def _next_value_block(self, rows: slice) -> np.ndarray:
         m = self.memory
-        start, stop = block * VALUE_BLOCK, (block + 1) * VALUE_BLOCK
-        x = m.next_features[start:stop]
-        mask = m.next_feature_mask[start:stop]
-        if len(x) < VALUE_BLOCK:
-            pad = VALUE_BLOCK - len(x)
-            x = np.concatenate([x, np.zeros((pad, *x.shape[1:]), x.dtype)])
-            mask = np.concatenate([mask, np.zeros((pad, *mask.shape[1:]), bool)])
-        return torch.from_numpy(x), torch.from_numpy(mask)
+        x = torch.from_numpy(_padded(m.next_features, rows))
+        mask = torch.from_numpy(_padded(m.next_feature_mask, rows))
+        return self.target_net.infer(x, mask).numpy()
 
     def tensors(self, idx: np.ndarray, next_state: bool = False):
         m = self.memory
@@ -141,7 +165,7 @@ class ValueLearner:
 
     def load_state_dict(self, state: dict) -> None:
         self.target_net.load_state_dict(state["target"])
-        self._target_version += 1
+        self._next_values.invalidate()
         if state.get("lr") is not None:
             self.set_learning_rate(state["lr"])
             self.optimizer.load_state_dict(state["optimizer"])
