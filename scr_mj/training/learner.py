@@ -38,9 +38,10 @@ class BlockCache:
     """Per-memory-row values of a function that changes only at known moments (a target
     network, a snapshot of networks), computed in fixed blocks of `VALUE_BLOCK` rows.
 
-    A block is recomputed when `invalidate` was called since its values were computed or
-    when one of its rows was overwritten (the memory's stamps). Blocks are always full (rows
-    past the capacity are zeros), so a row's value never depends on when it was computed.
+    A requested row's block is recomputed when `invalidate` was called since the block's
+    values were computed or when the row was overwritten since (the memory's stamps). Blocks
+    are always full (rows past the capacity are zeros) and a row's value depends on that row
+    alone, so it never depends on when, or beside which rows, it was computed.
 
     Args:
         memory: the replay memory whose rows are cached.
@@ -60,14 +61,13 @@ class BlockCache:
         self.version += 1
 
     def get(self, idx: np.ndarray) -> np.ndarray:
-        for block in np.unique(idx // VALUE_BLOCK):
+        blocks = idx // VALUE_BLOCK
+        stale = ((self.block_version[blocks] != self.version)
+                 | (self.stamps[idx] != self.memory.stamp[idx]))
+        for block in np.unique(blocks[stale]):
             rows = slice(block * VALUE_BLOCK, (block + 1) * VALUE_BLOCK)
-            stamps = _padded(self.memory.stamp, rows)
-            if (self.block_version[block] == self.version
-                    and np.array_equal(self.stamps[rows], stamps)):
-                continue
             self.values[rows] = self.compute(rows)
-            self.stamps[rows] = stamps
+            self.stamps[rows] = _padded(self.memory.stamp, rows)
             self.block_version[block] = self.version
         return self.values[idx]
 
