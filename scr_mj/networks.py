@@ -63,28 +63,32 @@ class CadrlNet(ValueNet):
 
 class LstmRlNet(ValueNet):
     """LSTM-RL: humans sorted by decreasing distance (closest last) through an LSTM(F -> 50)
-    from zero state; then [self-state, h_n] -> 150 -> 100 -> 100 -> 1."""
+    from zero state; then [self-state, h_n] -> 150 -> 100 -> 100 -> 1.
+
+    Absent humans are left out of the sequence (packed sequences; when every human is present,
+    as in training, one plain LSTM call)."""
 
     def __init__(self, input_dim: int = 13, hidden: int = 50):
         super().__init__()
         self.hidden = hidden
-        self.cell = nn.LSTMCell(input_dim, hidden)
+        self.lstm = nn.LSTM(input_dim, hidden, batch_first=True)
         self.value = mlp(SELF_FEATURES + hidden, [150, 100, 100, 1])
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        batch = x.shape[0]
-        # Feature 11 is the centre distance da; absent humans sort first and are skipped.
-        distance = x[..., 11].masked_fill(~mask, float("inf"))
+        # Feature 11 is the centre distance da. Present humans first, farthest first; the
+        # absent ones after them (the packed sequence ends before them).
+        distance = x[..., 11].masked_fill(~mask, float("-inf"))
         order = torch.argsort(distance, dim=1, descending=True, stable=True)
         xs = torch.gather(x, 1, order[..., None].expand_as(x))
-        ms = torch.gather(mask, 1, order)
-        h = x.new_zeros(batch, self.hidden)
-        c = x.new_zeros(batch, self.hidden)
-        for t in range(x.shape[1]):
-            h_new, c_new = self.cell(xs[:, t], (h, c))
-            keep = ms[:, t, None]
-            h = torch.where(keep, h_new, h)
-            c = torch.where(keep, c_new, c)
+        if bool(mask.all()):
+            _, (h, _) = self.lstm(xs)
+            h = h[0]
+        else:
+            lengths = mask.sum(dim=1)
+            packed = nn.utils.rnn.pack_padded_sequence(xs, lengths.clamp(min=1).cpu(),
+                                                       batch_first=True, enforce_sorted=False)
+            _, (h, _) = self.lstm(packed)
+            h = torch.where((lengths > 0)[:, None], h[0], 0.0)  # no human: the zero state
         return self.value(torch.cat([x[:, 0, :SELF_FEATURES], h], dim=1)).squeeze(-1)
 
 

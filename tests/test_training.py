@@ -29,6 +29,8 @@ def test_absent_humans_do_not_change_the_value(net_class):
     x2[:, 3:] = torch.randn(4, 2, 13) * 10  # garbage in the absent rows
     torch.testing.assert_close(net(x2, mask), v)
     assert v.shape == (4,)
+    # ... and equal the value of the present humans alone.
+    torch.testing.assert_close(net(x[:, :3], mask[:, :3]), v)
 
 
 def test_sarl_rearranged_forward_equals_the_textbook_one():
