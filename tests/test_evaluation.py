@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from scr_mj import scenes
 from scr_mj.cli import main
@@ -177,3 +178,23 @@ def test_paper_tables_evaluate_what_is_shipped_and_resume(tmp_path, monkeypatch)
     first = (tmp_path / "orca_dynamic_visible.json").stat().st_mtime_ns
     pt.paper_tables(tmp_path, episodes=3, workers=1, progress=False)  # reuses finished runs
     assert (tmp_path / "orca_dynamic_visible.json").stat().st_mtime_ns == first
+
+
+def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
+    from scr_mj.evaluation import paper_tables as pt
+    from scr_mj.policies import value
+    from scr_mj.policies.value import ValueConfig, ValuePolicy
+
+    shipped = {"sarl": tmp_path / "w" / "sarl" / "policy.pt"}
+    fake = lambda name: shipped.get(name, tmp_path / "none" / name)  # noqa: E731
+    monkeypatch.setattr(pt, "pretrained_path", fake)
+    monkeypatch.setattr(value, "pretrained_path", fake)
+    torch.manual_seed(0)
+    shipped["sarl"].parent.mkdir(parents=True)
+    ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])
+    pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
+    result = tmp_path / "sarl_dynamic_visible.json"
+    first = json.loads(result.read_text())["config"]["weights_sha256"]
+    ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])  # new weights
+    pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
+    assert json.loads(result.read_text())["config"]["weights_sha256"] != first

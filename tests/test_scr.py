@@ -115,7 +115,8 @@ def test_faster_schedule_steps_empowerment_every_k_and_caches_the_snapshot_bonus
         before = [p.clone() for p in learner.empowerment.nets.parameters()]
         learner.step(learner.memory.sample(8, learner.rng))
         changed.append(not all(torch.equal(a, b) for a, b in
-                               zip(before, learner.empowerment.nets.parameters())))
+                               zip(before, learner.empowerment.nets.parameters(),
+                                   strict=True)))
     assert changed == [True, False, True, False, True]
     # Steps 0 and 4 took snapshots: the snapshot holds the networks as they were at step 4.
     assert learner.snapshot_version == 2

@@ -63,7 +63,7 @@ def test_fast_passes_equal_autograd(net_class, features):
     loss = torch.nn.functional.mse_loss(net(x, mask), y)
     reference = torch.autograd.grad(loss, list(net.parameters()))
     assert net.mse_grad(x, mask, y) == pytest.approx(loss.detach().item(), rel=1e-12)
-    for (name, p), g in zip(net.named_parameters(), reference):
+    for (name, p), g in zip(net.named_parameters(), reference, strict=True):
         torch.testing.assert_close(p.grad, g, rtol=1e-9, atol=1e-12, msg=name)
     torch.testing.assert_close(net.infer(x, mask), net(x, mask).detach())
 

@@ -5,7 +5,8 @@ see the robot, its CADRL, LSTM-RL and SARL rows to CrowdNav's invisible-robot se
 policy is evaluated in both settings, and each paper row is printed beside the setting it
 corresponds to. Table 2 compares IB (SARL trained and tested with the robot invisible) with
 SARL and SCR (robot visible). Result JSON files go next to the Markdown, one per run, so a
-rerun after an interruption skips the runs already done.
+rerun after an interruption skips the runs already done (with the same weights: new shipped
+weights are evaluated again).
 """
 
 from __future__ import annotations
@@ -41,20 +42,22 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
                 missing.append(name)
             continue
         path = out_dir / f"{name}_{dynamics}_{setting}.json"
-        if path.is_file():
+        weights = None if not needs_weights(name) else pretrained_path(name)
+        sha = None if weights is None else report.file_sha256(weights)
+        if path.is_file():  # done before, with these weights: kept
             result = report.load_result(path)
-            if result["episodes"] == episodes:
+            if (result["episodes"] == episodes
+                    and result["config"].get("weights_sha256") == sha):
                 done[name, setting] = result
                 continue
         policy = make_policy(name)
         task_kwargs = {"phase": "test", "dynamics": dynamics, "robot_visible": SETTINGS[setting]}
         records = run_episodes("circle_crossing", policy, range(episodes),
                                task_kwargs=task_kwargs, workers=workers, progress=progress)
-        weights = None if not needs_weights(name) else pretrained_path(name)
         config = {"task": "circle_crossing", "task_kwargs": task_kwargs,
                   "cases": [0, episodes], "policy": policy.config(),
                   "weights": None if weights is None else str(weights),
-                  "weights_sha256": None if weights is None else report.file_sha256(weights),
+                  "weights_sha256": sha,
                   "human_time": True}
         result = report.build_result(records, config)
         report.write_result(path, result)
