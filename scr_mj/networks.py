@@ -25,7 +25,7 @@ class ValueNet(nn.Module):
     that give the same numbers (to float rounding)."""
 
     def infer(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        with torch.no_grad():
+        with torch.inference_mode():
             return self(x, mask)
 
     def mse_grad(self, x: torch.Tensor, mask: torch.Tensor, y: torch.Tensor) -> float:
@@ -140,13 +140,19 @@ class SarlNet(ValueNet):
 
     # -- hand-derived passes --------------------------------------------------------------------
     def _layers(self):
-        return (self.mlp1[0], self.mlp1[2], self.attention[0], self.attention[2],
-                self.attention[4], self.mlp2[0], self.mlp2[2], self.mlp3[0], self.mlp3[2],
-                self.mlp3[4], self.mlp3[6])
+        """The linear layers in the order the passes use them (looked up once: indexing the
+        Sequentials costs 0.1 ms a decision)."""
+        layers = self.__dict__.get("_linear_layers")
+        if layers is None:
+            layers = (self.mlp1[0], self.mlp1[2], self.attention[0], self.attention[2],
+                      self.attention[4], self.mlp2[0], self.mlp2[2], self.mlp3[0],
+                      self.mlp3[2], self.mlp3[4], self.mlp3[6])
+            self.__dict__["_linear_layers"] = layers  # a plain attribute, not a submodule
+        return layers
 
-    @torch.no_grad()
     def _forward_cache(self, x: torch.Tensor, mask: torch.Tensor) -> dict:
-        """The forward pass of `forward`, keeping what the backward pass needs."""
+        """The forward pass of `forward`, keeping what the backward pass needs (call it
+        without autograd)."""
         (l11, l12, a0, a1, a2, l21, l22, l31, l32, l33, l34) = self._layers()
         batch, humans, features = x.shape
         n = batch * humans
@@ -179,7 +185,8 @@ class SarlNet(ValueNet):
                     u1=u1, u2=u2, u3=u3, v=v, shape=(batch, humans))
 
     def infer(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        return self._forward_cache(x, mask)["v"]
+        with torch.inference_mode():
+            return self._forward_cache(x, mask)["v"]
 
     @torch.no_grad()
     def mse_grad(self, x: torch.Tensor, mask: torch.Tensor, y: torch.Tensor) -> float:

@@ -45,12 +45,14 @@ def rotate(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
     px1, py1 = rot(humans[..., 0] - r[..., 0], humans[..., 1] - r[..., 1])
     vx1, vy1 = rot(humans[..., 2], humans[..., 3])
     shape = np.broadcast_shapes(r.shape[:-1], humans.shape[:-1])
-    dg = np.broadcast_to(np.hypot(dx, dy), shape)
-    da = np.hypot(humans[..., 0] - r[..., 0], humans[..., 1] - r[..., 1])
     radius1 = humans[..., 4]
-    columns = [dg, r[..., 7], np.zeros(shape), r[..., 4], vx, vy, px1, py1, vx1, vy1, radius1,
-               da, r[..., 4] + radius1]
-    return np.stack([np.broadcast_to(c, shape) for c in columns], axis=-1)
+    columns = [np.hypot(dx, dy), r[..., 7], 0.0, r[..., 4], vx, vy, px1, py1, vx1, vy1,
+               radius1, np.hypot(humans[..., 0] - r[..., 0], humans[..., 1] - r[..., 1]),
+               r[..., 4] + radius1]
+    rows = np.empty((*shape, ROTATED_FEATURES))
+    for i, column in enumerate(columns):
+        rows[..., i] = column  # broadcast over robots and humans
+    return rows
 
 
 def occupancy_maps(humans: np.ndarray, mask: np.ndarray, robot: np.ndarray | None = None,
