@@ -185,14 +185,19 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     from scr_mj.policies import value
     from scr_mj.policies.value import ValueConfig, ValuePolicy
 
-    shipped = {"sarl": tmp_path / "w" / "sarl" / "policy.pt"}
+    from scr_mj.policies.scr import ScrPolicy
+
+    shipped = {name: tmp_path / "w" / name / "policy.pt" for name in ("sarl", "scr")}
     fake = lambda name: shipped.get(name, tmp_path / "none" / name)  # noqa: E731
     monkeypatch.setattr(pt, "pretrained_path", fake)
     monkeypatch.setattr(value, "pretrained_path", fake)
     torch.manual_seed(0)
-    shipped["sarl"].parent.mkdir(parents=True)
+    for path in shipped.values():
+        path.parent.mkdir(parents=True)
     ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])
-    pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
+    ScrPolicy("scr", ValueConfig("sarl", with_om=True)).save(shipped["scr"])
+    text = pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False).read_text()
+    assert "The paper's claim, SCR against SARL" in text and "| jerk |" in text
     result = tmp_path / "sarl_dynamic_visible.json"
     first = json.loads(result.read_text())["config"]["weights_sha256"]
     ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])  # new weights

@@ -153,3 +153,20 @@ def test_confidence_intervals_contain_the_estimate():
     assert lo == 0.0 and hi == pytest.approx(0.00762, abs=1e-4)
     with pytest.raises(ValueError, match="no episodes"):
         metrics.summarize([])
+
+
+def test_paired_difference_tests_a_claim_on_the_shared_successes():
+    rng = np.random.default_rng(0)
+    base = rng.normal(10.0, 2.0, 60)
+    sarl = [{"case": k, "outcome": "success", "human_time": float(v)}
+            for k, v in enumerate(base)]
+    lower = [dict(row, human_time=row["human_time"] - 0.5 + rng.normal(0, 0.3)) for row in sarl]
+    lower[0]["outcome"] = "collision"  # not a shared success: left out
+    d = metrics.paired_difference(lower, sarl, "human_time")
+    assert d["n"] == 59 and d["ci95"][1] < 0 < d["a_lower"] and d["p_value"] < 0.01
+    assert d["mean"] == pytest.approx(-0.5, abs=0.1)
+    same = metrics.paired_difference(sarl, sarl, "human_time")
+    assert same["mean"] == 0 and same["p_value"] > 0.5
+    noise = [dict(row, human_time=row["human_time"] + rng.normal(0, 1.0)) for row in sarl]
+    assert metrics.paired_difference(noise, sarl, "human_time")["p_value"] > 0.05
+    assert metrics.paired_difference(lower, [], "human_time")["n"] == 0

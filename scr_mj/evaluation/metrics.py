@@ -147,6 +147,47 @@ def bootstrap_ratio(values, weights, n_boot: int = 2000, seed: int = 0, level: f
     return estimate, (float(lo), float(hi))
 
 
+def paired_difference(a: dict, b: dict, field: str, n_boot: int = 2000, seed: int = 0,
+                      level: float = 0.95) -> dict:
+    """Mean per-scene difference a - b of a per-episode `field` (e.g. ``human_time``, ``jerk``)
+    over the scenes both policies succeeded in, for a claim such as "a lowers the humans'
+    time" tested on the same scenes.
+
+    Args:
+        a, b: per-episode rows by case (`report.per_episode_rows`: dicts with ``case``,
+            ``outcome`` and `field`).
+
+    Returns:
+        ``{"mean", "ci95", "p_value", "n", "a_lower"}``: the mean difference, its percentile
+        bootstrap interval over scenes, the two-sided p-value of a sign-flip permutation test
+        (2000 flips, fixed seed; the null: no difference), the number of scenes, and the share
+        of scenes where a's value is lower.
+    """
+    rows_b = {row["case"]: row for row in b}
+    diff = []
+    for row in a:
+        other = rows_b.get(row["case"])
+        if other is None or row["outcome"] != "success" or other["outcome"] != "success":
+            continue
+        x, y = row.get(field), other.get(field)
+        if x is None or y is None or not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        diff.append(x - y)
+    d = np.asarray(diff, dtype=float)
+    if len(d) == 0:
+        return {"mean": math.nan, "ci95": [math.nan, math.nan], "p_value": math.nan, "n": 0,
+                "a_lower": math.nan}
+    rng = np.random.RandomState(seed)
+    boots = d[rng.randint(0, len(d), size=(n_boot, len(d)))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(boots, [alpha, 1.0 - alpha])
+    flips = rng.choice([-1.0, 1.0], size=(n_boot, len(d)))
+    null = np.abs((flips * d).mean(axis=1))
+    p_value = (1 + np.sum(null >= abs(d.mean()) - 1e-12)) / (n_boot + 1)
+    return {"mean": float(d.mean()), "ci95": [float(lo), float(hi)], "p_value": float(p_value),
+            "n": int(len(d)), "a_lower": float(np.mean(d < 0))}
+
+
 # -- the summary ----------------------------------------------------------------------------
 def summarize(records: list[EpisodeRecord], time_window: float | None = None,
               gamma: float = GAMMA, n_boot: int = 2000, seed: int = 0) -> dict:

@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from scr_mj import atomic
-from scr_mj.evaluation import report, run_episodes
+from scr_mj.evaluation import metrics, report, run_episodes
 from scr_mj.policies import make_policy, needs_weights
 from scr_mj.policies.value import pretrained_path
 
@@ -81,6 +81,30 @@ def _markdown(done: dict, missing: list, episodes: int, dynamics: str) -> str:
     lines.append("")
     if table2:
         lines.append("**Table 2**" + report.markdown_tables(table2).split("**Table 2**")[1])
+    if ("scr", "visible") in done and ("sarl", "visible") in done:
+        lines += ["", *_claim(done["scr", "visible"], done["sarl", "visible"])]
     if missing:
         lines.append(f"Not shipped yet (no weights in scr_mj/pretrained): {', '.join(missing)}.")
     return "\n".join(lines) + "\n"
+
+
+#: The paper's claim for SCR against SARL: (figure, what it says).
+CLAIM_FIGURES = (("human_time", "humans reach their goals sooner"),
+                 ("jerk", "the robot moves more smoothly"))
+
+
+def _claim(scr: dict, sarl: dict) -> list[str]:
+    """Markdown lines testing the paper's claim on the same scenes (paired)."""
+    lines = ["**The paper's claim, SCR against SARL on the same scenes** (robot visible; "
+             "scenes both succeeded in; difference SCR - SARL, 95% bootstrap interval, "
+             "sign-flip permutation p-value)", "",
+             "| figure | SCR - SARL | 95% CI | p | scenes | SCR lower in | claim |",
+             "|---|---|---|---|---|---|---|"]
+    for field, meaning in CLAIM_FIGURES:
+        d = metrics.paired_difference(scr["per_episode"], sarl["per_episode"], field)
+        holds = d["n"] > 0 and d["ci95"][1] < 0
+        verdict = f"holds ({meaning})" if holds else "not shown"
+        lines.append(f"| {field} | {d['mean']:+.3f} | [{d['ci95'][0]:+.3f}, "
+                     f"{d['ci95'][1]:+.3f}] | {d['p_value']:.3f} | {d['n']} | "
+                     f"{d['a_lower']:.0%} | {verdict} |")
+    return lines
