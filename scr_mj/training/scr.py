@@ -14,8 +14,8 @@ Each optimiser step on a batch of transitions (t -> t + 1):
    bootstrapped transitions and (1 - beta) b + beta y for imitation returns;
 3. the value network regresses onto y'.
 
-That is the SCR code's schedule (``empowerment_every=1``, ``bonus="live"``): about 1.8 GFLOP
-of empowerment arithmetic per batch, ten times SARL's. The faster schedule trains the
+That is the SCR code's schedule (``empowerment_every=1``, ``bonus="live"``): with it a batch
+costs about 1.9 GFLOP, 12 times SARL's. The faster schedule trains the
 empowerment networks on every k-th batch only and takes the bonus from a snapshot of them
 (``bonus="snapshot"``): a copy refreshed every `bonus_refresh` steps whose estimate for each
 memory row is computed once per snapshot (one draw per human from a generator seeded by the
