@@ -308,3 +308,24 @@ def test_train_cli_builds_the_config_from_schedule_file_and_flags(tmp_path, monk
     assert cli.main(["train", "--policy", "ib", "--out", str(tmp_path / "d"), "--config",
                      str(settings)]) == 2
     assert "differs from the config's 'sarl'" in capsys.readouterr().err
+
+
+def test_shipped_weights_say_when_they_are_interim(tmp_path, monkeypatch, capsys):
+    import json
+
+    from scr_mj.policies import value
+
+    weights = tmp_path / "sarl" / "policy.pt"
+    weights.parent.mkdir()
+    ValuePolicy("sarl", ValueConfig("sarl")).save(weights)
+    monkeypatch.setattr(value, "pretrained_path", lambda name: tmp_path / name / "policy.pt")
+    status = weights.parent / "status.json"
+    status.write_text(json.dumps({"final": False, "rl_episodes_done": 2750,
+                                  "rl_episodes_scheduled": 10000}))
+    make_policy("sarl")
+    assert "interim (RL episode 2750 of 10000)" in capsys.readouterr().err
+    status.write_text(json.dumps({"final": True}))
+    make_policy("sarl")
+    assert capsys.readouterr().err == ""
+    with pytest.raises(ValueError, match="no shipped weights for policy 'lstm_rl'"):
+        make_policy("lstm_rl")
