@@ -1488,7 +1488,7 @@ def cmd_render(args) -> int:
     # fallback).
     ensure_gl_backend(verbose=not args.quiet)
     from scr_mj import atomic, scenes
-    from scr_mj.policies import make_policy, needs_weights, policy_names
+    from scr_mj.policies import make_policy, policy_names
     from scr_mj.tasks import ALL_TASKS
 
     # -- every check before any work -------------------------------------------------------
@@ -1500,8 +1500,8 @@ def cmd_render(args) -> int:
             raise ValueError(f"unknown policy {name!r}; available: {', '.join(policy_names())}")
         if weights is not None and not Path(weights).is_file():
             raise ValueError(f"weights file {weights!r} does not exist")
-        if weights is None and needs_weights(name):
-            raise ValueError(f"policy {name!r} is learned and needs a weights file")
+    # Learned policies without --weights load their shipped weights (or say there are none).
+    policies = [make_policy(name, weights=weights) for name, weights in specs]
     try:
         scenes.case_rng(args.phase, args.case)
     except ValueError:
@@ -1543,7 +1543,6 @@ def cmd_render(args) -> int:
     for t in times:
         if t > limit:
             raise ValueError(f"snapshot time {t:g} s is beyond the time limit ({limit:g} s)")
-    policies = [make_policy(name, weights=weights) for name, weights in specs]
     overlay = _overlay_choice(args.overlay, policies)
 
     # -- work -------------------------------------------------------------------------------

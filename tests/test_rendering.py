@@ -336,3 +336,21 @@ def test_gl_backend_falls_back_to_osmesa_when_egl_fails():
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["osmesa", "osmesa"]
     assert "falling back to MUJOCO_GL=osmesa" in result.stderr
+
+
+def test_learned_policies_render_with_their_shipped_weights(tmp_path, monkeypatch, capsys):
+    from scr_mj.policies import value
+    from scr_mj.policies.value import ValueConfig, ValuePolicy
+
+    shipped = tmp_path / "w" / "sarl" / "policy.pt"
+    shipped.parent.mkdir(parents=True)
+    ValuePolicy("sarl", ValueConfig("sarl")).save(shipped)
+    monkeypatch.setattr(value, "pretrained_path",
+                        lambda name: tmp_path / "w" / name / "policy.pt")
+    out = tmp_path / "out" / "x.mp4"
+    out.parent.mkdir()
+    assert run_cli(["render", "--policies", "orca,sarl", "--case", "0", "--snapshots", "1",
+                    "--snapshots-only", "--out", str(out), "--quiet"]) == 0
+    assert len(list(out.parent.glob("*.png"))) == 1
+    assert run_cli(["render", "--policy", "lstm_rl", "--out", str(out)]) == 2
+    assert "no shipped weights for policy 'lstm_rl'" in capsys.readouterr().err
