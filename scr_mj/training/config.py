@@ -168,11 +168,15 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> TrainConfig:
+        cls._check_known(data, source)
+        return cls(**data)
+
+    @classmethod
+    def _check_known(cls, data: dict, source: str) -> None:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"{source}: unknown training setting(s) {unknown}")
-        return cls(**data)
 
     @classmethod
     def from_file(cls, path) -> TrainConfig:
@@ -193,8 +197,5 @@ class TrainConfig:
             raise ValueError(f"config file {str(path)!r} is malformed: {error}") from None
         if not isinstance(data, dict):
             raise ValueError(f"config file {str(path)!r} does not hold a table of settings")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown training setting(s) {unknown}")
+        cls._check_known(data, str(path))
         return data

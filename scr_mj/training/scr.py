@@ -139,11 +139,8 @@ class ScrLearner(ValueLearner):
 
     def _bonus_block(self, rows: slice) -> np.ndarray:
         """The snapshot's bonus (mean estimate over the valid humans) of a block of rows."""
-        m = self.memory
-        block = np.arange(rows.start, rows.stop) % m.capacity  # rows past the end: unused
-        start = state.ROTATED_FEATURES
-        z = torch.from_numpy(m.features[block][..., start:])
-        valid = torch.from_numpy(m.mask[block] & m.next_mask[block])
+        block = np.arange(rows.start, rows.stop) % self.memory.capacity  # past the end: unused
+        z, _, _, valid = self._grids(block)
         generator = torch.Generator().manual_seed(
             int(self.snapshot_version * 1_000_003 + rows.start // VALUE_BLOCK))
         with torch.no_grad():
