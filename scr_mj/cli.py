@@ -44,9 +44,17 @@ def cmd_demo(args) -> int:
 
 
 def _task_kwargs(args) -> dict:
+    """The task's keyword arguments; a policy trained with the robot invisible (ib) is tested
+    that way unless --visible says otherwise."""
+    from scr_mj.policies.value import ROBOT_INVISIBLE_POLICIES
+
     kwargs = {"phase": args.phase, "dynamics": args.dynamics}
     if args.robot_visible is not None:
         kwargs["robot_visible"] = args.robot_visible
+    elif args.policy in ROBOT_INVISIBLE_POLICIES:
+        kwargs["robot_visible"] = False
+        print(f"{args.policy}: trained with the robot invisible, so tested that way "
+              f"(--visible to change)")
     return kwargs
 
 
@@ -215,9 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--dynamics", default="dynamic", choices=DYNAMICS_MODES)
     visibility = evaluate.add_mutually_exclusive_group()
     visibility.add_argument("--visible", dest="robot_visible", action="store_true",
-                            default=None, help="humans see the robot (the default)")
+                            default=None, help="humans see the robot (the default, but for ib)")
     visibility.add_argument("--invisible", dest="robot_visible", action="store_false",
-                            help="humans do not see the robot")
+                            help="humans do not see the robot (the default for ib)")
     evaluate.add_argument("--workers", type=int, default=2)
     evaluate.add_argument("--out", required=True, help="result JSON (written atomically)")
     evaluate.add_argument("--markdown", help="also write the tables as Markdown")

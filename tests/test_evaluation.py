@@ -203,3 +203,16 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])  # new weights
     pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
     assert json.loads(result.read_text())["config"]["weights_sha256"] != first
+
+
+@pytest.mark.parametrize("flag, visible", [([], False), (["--visible"], True)])
+def test_cli_evaluate_tests_ib_with_the_robot_invisible_by_default(flag, visible, tmp_path):
+    from scr_mj.policies.value import ValueConfig, ValuePolicy
+
+    weights, out = tmp_path / "ib.pt", tmp_path / "r.json"
+    torch.manual_seed(0)
+    ValuePolicy("ib", ValueConfig("sarl")).save(weights)
+    code = main(["evaluate", "--policy", "ib", "--weights", str(weights), "--episodes", "1",
+                 "--workers", "1", "--no-human-time", "--out", str(out), "--quiet", *flag])
+    assert code == 0
+    assert json.loads(out.read_text())["config"]["task_kwargs"]["robot_visible"] is visible

@@ -68,6 +68,8 @@ VALUE_POLICIES = {
     "ib": ValueConfig("sarl"),  # SARL trained and tested with the robot invisible
     "scr": ValueConfig("sarl", with_om=True),  # + empowerment networks (policies/scr.py)
 }
+#: Policies trained (and so, by default, tested) with the robot invisible to the humans.
+ROBOT_INVISIBLE_POLICIES = frozenset({"ib"})
 
 
 class ValuePolicy(Policy):
