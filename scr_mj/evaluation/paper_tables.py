@@ -3,8 +3,9 @@
 The paper's Table 1 mixes settings (SPEC 14): its ORCA and SCR rows correspond to humans that
 see the robot, its CADRL, LSTM-RL and SARL rows to CrowdNav's invisible-robot setting. So every
 policy is evaluated in both settings, and each paper row is printed beside the setting it
-corresponds to. Table 2 compares IB (SARL trained and tested with the robot invisible) with
-SARL and SCR (robot visible). Result JSON files go next to the Markdown, one per run, so a
+corresponds to. Table 2 compares IB (SARL trained and tested with the robot invisible; also
+SARL trained visible and tested invisible, the other reading of the paper's IB) with SARL and
+SCR (robot visible). Result JSON files go next to the Markdown, one per run, so a
 rerun after an interruption skips the runs already done (with the same weights: new shipped
 weights are evaluated again).
 """
@@ -19,7 +20,10 @@ from scr_mj.policies import make_policy, needs_weights
 from scr_mj.policies.value import pretrained_path
 
 TABLE1_POLICIES = ("orca", "cadrl", "lstm_rl", "sarl", "scr")
-TABLE2_POLICIES = ("ib", "sarl", "scr")
+#: Table 2's rows: IB, then SARL (trained visible) also tested with the robot invisible, the
+#: other reading of the paper's ambiguous IB (SPEC 14), then SARL and SCR as trained.
+TABLE2_RUNS = (("ib", "invisible"), ("sarl", "invisible"), ("sarl", "visible"),
+               ("scr", "visible"))
 SETTINGS = {"visible": True, "invisible": False}
 
 
@@ -74,8 +78,7 @@ def _markdown(done: dict, missing: list, episodes: int, dynamics: str) -> str:
                  "rows in italics, with the setting they most likely come from (SPEC 14).")
     lines.append("")
     table1 = [done[p, s] for p in TABLE1_POLICIES for s in SETTINGS if (p, s) in done]
-    table2 = [done[key] for key in (("ib", "invisible"), ("sarl", "visible"),
-                                    ("scr", "visible")) if key in done]
+    table2 = [done[key] for key in TABLE2_RUNS if key in done]
     body = report.markdown_tables(table1) if table1 else ""
     lines.append(body.split("**Table 2**")[0].strip())
     lines.append("")
