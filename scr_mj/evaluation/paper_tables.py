@@ -30,8 +30,7 @@ SETTINGS = {"visible": True, "invisible": False}
 def _runs():
     """(policy, setting) pairs to evaluate, in table order."""
     runs = [(p, s) for p in TABLE1_POLICIES for s in SETTINGS]
-    runs.append(("ib", "invisible"))
-    return runs
+    return runs + [run for run in TABLE2_RUNS if run not in runs]
 
 
 def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
