@@ -216,3 +216,22 @@ def test_cli_evaluate_tests_ib_with_the_robot_invisible_by_default(flag, visible
                  "--workers", "1", "--no-human-time", "--out", str(out), "--quiet", *flag])
     assert code == 0
     assert json.loads(out.read_text())["config"]["task_kwargs"]["robot_visible"] is visible
+
+
+def test_cli_evaluate_records_the_training_settings_of_the_weights(tmp_path):
+    from scr_mj.policies.value import ValueConfig, ValuePolicy
+    from scr_mj.training.config import TrainConfig
+
+    run = tmp_path / "run"
+    run.mkdir()
+    ValuePolicy("sarl", ValueConfig("sarl")).save(run / "policy.pt")
+    (run / "config.json").write_text(json.dumps(TrainConfig(episodes=7).to_dict()))
+    args = ["evaluate", "--policy", "sarl", "--episodes", "1", "--workers", "1",
+            "--no-human-time", "--quiet"]
+    assert main([*args, "--weights", str(run / "policy.pt"), "--out", str(tmp_path / "a.json")]) == 0
+    config = json.loads((tmp_path / "a.json").read_text())["config"]
+    assert config["training"]["episodes"] == 7 and len(config["weights_sha256"]) == 64
+    assert main([*args, "--out", str(tmp_path / "b.json")]) == 0  # the shipped weights
+    config = json.loads((tmp_path / "b.json").read_text())["config"]
+    assert config["weights"].endswith("pretrained/sarl/policy.pt")
+    assert config["training"]["policy"] == "sarl"

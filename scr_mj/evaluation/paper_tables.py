@@ -59,9 +59,7 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
                                task_kwargs=task_kwargs, workers=workers, progress=progress)
         config = {"task": "circle_crossing", "task_kwargs": task_kwargs,
                   "cases": [0, episodes], "policy": policy.config(),
-                  "weights": None if weights is None else str(weights),
-                  "weights_sha256": sha,
-                  "human_time": True}
+                  **report.weights_provenance(weights), "human_time": True}
         result = report.build_result(records, config)
         report.write_result(path, result)
         done[name, setting] = result

@@ -25,6 +25,26 @@ def file_sha256(path) -> str:
     return digest.hexdigest()
 
 
+def weights_provenance(weights) -> dict:
+    """What a results file records about the weights it evaluated: their path, SHA-256 and the
+    settings that trained them (``training``: the run's ``config.json`` in the weights' folder,
+    as `scr-mj train` and the shipped weights have it; None without one). The training
+    settings name the variant (e.g. SCR's blend and schedule) a result belongs to."""
+    if weights is None:
+        return {"weights": None, "weights_sha256": None, "training": None}
+    path = Path(weights)
+    training = None
+    beside = path.parent / "config.json"
+    if beside.is_file():
+        try:
+            data = json.loads(beside.read_text())
+        except (OSError, ValueError):
+            data = None
+        if isinstance(data, dict) and "policy" in data and "episodes" in data:
+            training = data
+    return {"weights": str(path), "weights_sha256": file_sha256(path), "training": training}
+
+
 def _clean(value):
     """JSON-safe: NaN/inf become None, numpy scalars plain numbers."""
     if isinstance(value, dict):
