@@ -81,7 +81,8 @@ def _weights_path(args):
 
     if args.weights is not None:
         return args.weights
-    return pretrained_path(args.policy) if needs_weights(args.policy) else None
+    shipped = pretrained_path(args.policy) if needs_weights(args.policy) else None
+    return shipped if shipped is not None and shipped.is_file() else None
 
 
 def cmd_evaluate(args) -> int:

@@ -228,7 +228,8 @@ def test_cli_evaluate_records_the_training_settings_of_the_weights(tmp_path):
     (run / "config.json").write_text(json.dumps(TrainConfig(episodes=7).to_dict()))
     args = ["evaluate", "--policy", "sarl", "--episodes", "1", "--workers", "1",
             "--no-human-time", "--quiet"]
-    assert main([*args, "--weights", str(run / "policy.pt"), "--out", str(tmp_path / "a.json")]) == 0
+    weights = ["--weights", str(run / "policy.pt")]
+    assert main([*args, *weights, "--out", str(tmp_path / "a.json")]) == 0
     config = json.loads((tmp_path / "a.json").read_text())["config"]
     assert config["training"]["episodes"] == 7 and len(config["weights_sha256"]) == 64
     assert main([*args, "--out", str(tmp_path / "b.json")]) == 0  # the shipped weights
