@@ -74,17 +74,6 @@ def _policy_from_args(args):
     return make_policy(args.policy, weights=args.weights, **kwargs)
 
 
-def _weights_path(args):
-    """The weights file a learned policy runs with: --weights, else the shipped ones."""
-    from scr_mj.policies import needs_weights
-    from scr_mj.policies.value import pretrained_path
-
-    if args.weights is not None:
-        return args.weights
-    shipped = pretrained_path(args.policy) if needs_weights(args.policy) else None
-    return shipped if shipped is not None and shipped.is_file() else None
-
-
 def cmd_evaluate(args) -> int:
     """Evaluates a policy on a task's cases and writes the paper's metrics (JSON, Markdown)."""
     from scr_mj import atomic, scenes
@@ -113,7 +102,7 @@ def cmd_evaluate(args) -> int:
                            progress=not args.quiet)
     config = {
         "task": args.task, "task_kwargs": task_kwargs, "cases": [cases.start, cases.stop],
-        "policy": policy.config(), **report.weights_provenance(_weights_path(args)),
+        "policy": policy.config(), **report.weights_provenance(policy.weights_path),
         "human_time": not args.no_human_time,
     }
     result = report.build_result(records, config, time_window=args.success_window)

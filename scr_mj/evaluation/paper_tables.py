@@ -45,12 +45,12 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
                 missing.append(name)
             continue
         path = out_dir / f"{name}_{dynamics}_{setting}.json"
-        weights = None if not needs_weights(name) else pretrained_path(name)
-        sha = None if weights is None else report.file_sha256(weights)
+        provenance = report.weights_provenance(
+            pretrained_path(name) if needs_weights(name) else None)
         if path.is_file():  # done before, with these weights: kept
             result = report.load_result(path)
             if (result["episodes"] == episodes
-                    and result["config"].get("weights_sha256") == sha):
+                    and result["config"].get("weights_sha256") == provenance["weights_sha256"]):
                 done[name, setting] = result
                 continue
         policy = make_policy(name)
@@ -59,7 +59,7 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
                                task_kwargs=task_kwargs, workers=workers, progress=progress)
         config = {"task": "circle_crossing", "task_kwargs": task_kwargs,
                   "cases": [0, episodes], "policy": policy.config(),
-                  **report.weights_provenance(weights), "human_time": True}
+                  **provenance, "human_time": True}
         result = report.build_result(records, config)
         report.write_result(path, result)
         done[name, setting] = result

@@ -221,7 +221,9 @@ class ValuePolicy(Policy):
         data = load_torch(path)
         if isinstance(data, dict) and data.get("format") == "scr_mj.train":
             data = data["policy"]  # a training checkpoint holds the policy
-        return cls.from_checkpoint(data, source=str(path), name=name, seed=seed)
+        policy = cls.from_checkpoint(data, source=str(path), name=name, seed=seed)
+        policy.weights_path = str(path)
+        return policy
 
 
 def pretrained_path(name: str) -> Path:
