@@ -63,6 +63,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from scr_mj import state
+from scr_mj.optim import FlatSGD
 
 GRID_DIM = state.OM_FEATURES  # 48
 ACTION_DIM = 2
@@ -356,7 +357,7 @@ class EmpowermentNetworks(nn.Module):
 def _optimizer(config: EmpowermentConfig, params, lr: float) -> torch.optim.Optimizer:
     if config.optimizer == "adam":
         return torch.optim.Adam(params, lr=lr, foreach=True)
-    return torch.optim.SGD(params, lr=lr, momentum=config.momentum, foreach=True)
+    return FlatSGD(params, lr=lr, momentum=config.momentum)
 
 
 def _as_tensor(x, dtype=torch.float32) -> torch.Tensor:

@@ -1,13 +1,16 @@
 """Value networks, value policies, the replay memory and training runs."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch
 
 from scr_mj.networks import CadrlNet, LstmRlNet, SarlNet, build_network
+from scr_mj.optim import FlatSGD
 from scr_mj.policies import ValueConfig, ValuePolicy, make_policy
 from scr_mj.tasks import load
-from scr_mj.training.checkpoint import save_torch
+from scr_mj.training.checkpoint import load_torch, save_torch
 from scr_mj.training.config import TrainConfig
 from scr_mj.training.memory import ReplayMemory
 from scr_mj.training.run import train
@@ -66,6 +69,54 @@ def test_fast_passes_equal_autograd(net_class, features):
     for (name, p), g in zip(net.named_parameters(), reference, strict=True):
         torch.testing.assert_close(p.grad, g, rtol=1e-9, atol=1e-12, msg=name)
     torch.testing.assert_close(net.infer(x, mask), net(x, mask).detach())
+
+def _sgd_pair(net_class):
+    torch.manual_seed(5)
+    a = net_class(13)
+    b = copy.deepcopy(a)
+    return a, b, torch.optim.SGD(a.parameters(), lr=0.01, momentum=0.9, foreach=True), \
+        FlatSGD(b.parameters(), lr=0.01, momentum=0.9)
+
+
+@pytest.mark.parametrize("net_class", [SarlNet, LstmRlNet])
+def test_flat_sgd_gives_torchs_numbers_and_state(net_class, tmp_path):
+    """FlatSGD equals torch.optim.SGD bit for bit, its parameters are views of one tensor,
+    and its state_dict loads into torch's optimiser and back."""
+    a, b, torch_sgd, flat_sgd = _sgd_pair(net_class)
+    x, mask, y = torch.randn(20, 5, 13), torch.ones(20, 5, dtype=torch.bool), torch.randn(20)
+
+    def steps(net, opt, n):
+        for _ in range(n):
+            net.mse_grad(x, mask, y)
+            opt.step()
+
+    steps(a, torch_sgd, 3)
+    steps(b, flat_sgd, 3)
+    assert all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters(), strict=True))
+    flat = flat_sgd._flat
+    assert all(p.untyped_storage().data_ptr() == flat.untyped_storage().data_ptr()
+               for p in b.parameters())
+    # Both directions of the state_dict, through a file.
+    save_torch(tmp_path / "flat.pt", flat_sgd.state_dict())
+    save_torch(tmp_path / "torch.pt", torch_sgd.state_dict())
+    c, d = copy.deepcopy(b), copy.deepcopy(a)
+    to_torch = torch.optim.SGD(c.parameters(), lr=0.01, momentum=0.9)
+    to_torch.load_state_dict(load_torch(tmp_path / "flat.pt"))
+    to_flat = FlatSGD(d.parameters(), lr=0.01)
+    to_flat.load_state_dict(load_torch(tmp_path / "torch.pt"))
+    for net, opt in ((a, torch_sgd), (b, flat_sgd), (c, to_torch), (d, to_flat)):
+        steps(net, opt, 2)
+    for other in (b, c, d):
+        assert all(torch.equal(p, q) for p, q in zip(a.parameters(), other.parameters()))
+    # A new optimiser on the same parameters (the next phase) keeps the flat tensor.
+    assert FlatSGD(b.parameters(), lr=1e-3)._flat.data_ptr() == flat.data_ptr()
+
+
+def test_flat_sgd_names_parameters_without_gradients():
+    _, net, _, opt = _sgd_pair(SarlNet)
+    with pytest.raises(RuntimeError, match=r"parameters \[0, 1"):
+        opt.step()
+
 
 def test_cadrl_is_the_minimum_over_humans():
     torch.manual_seed(2)

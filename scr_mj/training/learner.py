@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from scr_mj.networks import ValueNet
+from scr_mj.optim import FlatSGD
 from scr_mj.training.memory import ReplayMemory
 
 VALUE_BLOCK = 1024
@@ -97,8 +98,7 @@ class ValueLearner:
 
     def set_learning_rate(self, lr: float) -> None:
         """A new SGD optimiser (momentum 0.9), as CrowdNav makes one per phase."""
-        self.optimizer = torch.optim.SGD(self.net.parameters(), lr=lr, momentum=0.9,
-                                         foreach=True)
+        self.optimizer = FlatSGD(self.net.parameters(), lr=lr, momentum=0.9)
 
     def update_target(self) -> None:
         self.target_net.load_state_dict(self.net.state_dict())
