@@ -184,6 +184,7 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     from scr_mj.evaluation import paper_tables as pt
     from scr_mj.policies import value
     from scr_mj.policies.value import ValueConfig, ValuePolicy
+    from scr_mj.training.config import TrainConfig
 
     from scr_mj.policies.scr import ScrPolicy
 
@@ -203,6 +204,11 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])  # new weights
     pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
     assert json.loads(result.read_text())["config"]["weights_sha256"] != first
+    # The same weights, now with their training settings beside them: evaluated again, so
+    # the result records them.
+    TrainConfig(policy="sarl", episodes=7).save(shipped["sarl"].parent / "config.json")
+    pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
+    assert json.loads(result.read_text())["config"]["training"]["episodes"] == 7
 
 
 @pytest.mark.parametrize("flag, visible", [([], False), (["--visible"], True)])

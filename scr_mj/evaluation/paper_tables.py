@@ -6,8 +6,9 @@ policy is evaluated in both settings, and each paper row is printed beside the s
 corresponds to. Table 2 compares IB (SARL trained and tested with the robot invisible; also
 SARL trained visible and tested invisible, the other reading of the paper's IB) with SARL and
 SCR (robot visible). Result JSON files go next to the Markdown, one per run, so a
-rerun after an interruption skips the runs already done (with the same weights: new shipped
-weights are evaluated again).
+rerun after an interruption skips the runs already done (with the same weights and training
+record: new shipped weights, or a result written before results recorded the training, are
+evaluated again).
 """
 
 from __future__ import annotations
@@ -47,10 +48,11 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
         path = out_dir / f"{name}_{dynamics}_{setting}.json"
         provenance = report.weights_provenance(
             pretrained_path(name) if needs_weights(name) else None)
-        if path.is_file():  # done before, with these weights: kept
+        if path.is_file():  # done before, with these weights and their record: kept
             result = report.load_result(path)
-            if (result["episodes"] == episodes
-                    and result["config"].get("weights_sha256") == provenance["weights_sha256"]):
+            if result["episodes"] == episodes and all(
+                    result["config"].get(key) == provenance[key]
+                    for key in ("weights_sha256", "training")):
                 done[name, setting] = result
                 continue
         policy = make_policy(name)
