@@ -4,8 +4,9 @@ Prints, for each policy: the greedy decision time (81-candidate look-ahead, one 
 call), the time of one RL training episode (1 sampled episode + 100 batches of 100, median over
 episodes), the GFLOP/s a training batch achieves (forward + backward matrix FLOPs counted by
 torch's FlopCounterMode) beside the GFLOP/s of a large matrix product in the same process, and
-the projected time of the full default schedule (3000 demonstrations, 50 imitation epochs,
-10,000 RL episodes). Row ``scr_fast`` is SCR's faster schedule (`SCHEDULES`); its RL episode
+the projected time of the full default schedule (3000 demonstrations, 50 imitation epochs on
+the replay memory they fill, 10,000 RL episodes, with a validation every 1000 episodes and a
+checkpoint every 250). Row ``scr_fast`` is SCR's faster schedule (`SCHEDULES`); its RL episode
 includes the amortised recomputation of the snapshot bonus of a full replay memory.
 
     python benchmarks/train_speed.py [--policies sarl,cadrl,lstm_rl,scr,scr_fast] [--episodes 30]
@@ -23,6 +24,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from scr_mj.evaluation import run_episode
 from scr_mj.training.config import SCHEDULES, TrainConfig
+from scr_mj.training.memory import RAW_FIELDS, ReplayMemory
 from scr_mj.training.run import TrainingRun, transitions
 
 
@@ -44,6 +46,14 @@ def batch_flops(run: TrainingRun) -> float:
         for _ in range(steps):
             run.learner.step(run.memory.sample(run.config.batch_size, run.sample_rng))
     return float(counter.get_total_flops()) / steps
+
+
+def fill_memory(memory: ReplayMemory) -> None:
+    """Fills `memory` to its capacity with copies of its rows (a full run's checkpoints save
+    a full memory)."""
+    rows = {name: getattr(memory, name)[:len(memory)].copy() for name in RAW_FIELDS}
+    while len(memory) < memory.capacity:
+        memory.push(**rows)
 
 
 #: Benchmark rows: name -> (policy, training settings).
@@ -107,8 +117,22 @@ def measure(row: str, episodes: int, threads: int, demos: int) -> dict:
         batch_time = (time.perf_counter() - start) / config.batches_per_episode
         flops = batch_flops(run)
         refresh = snapshot_refresh_per_episode(run)
+        demo_transitions = len(run.memory) / demos
+        # The full run's overheads: a validation (100 val episodes) every 1000 episodes and a
+        # checkpoint, with the full replay memory, every 250.
+        start = time.perf_counter()
+        run.validate()
+        validation = time.perf_counter() - start
+        fill_memory(run.memory)
+        start = time.perf_counter()
+        run.save_checkpoint()
+        checkpoint = time.perf_counter() - start
     episode = float(np.median(times)) + refresh
-    full = (demo_time * 3000 + epoch_time * 50 * 3000 * 45 + episode * 10_000) / 60
+    d = TrainConfig()
+    il_transitions = min(d.il_episodes * demo_transitions, d.capacity)
+    full = (demo_time * d.il_episodes + epoch_time * d.il_epochs * il_transitions
+            + episode * d.episodes + validation * d.episodes / d.val_every
+            + checkpoint * d.episodes / d.checkpoint_every) / 60
     return dict(decision_ms=decision * 1e3, episode_s=episode, steps=float(np.mean(steps)),
                 batch_ms=batch_time * 1e3, gflop=flops / 1e9, gflops=flops / batch_time / 1e9,
                 full_min=full)
