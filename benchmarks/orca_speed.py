@@ -114,7 +114,7 @@ def main():
             )
         )
         # The kernel's precision is the dtype of the arrays _prepare returns.
-        _, args = _prepare(
+        _, args, obstacles = _prepare(
             pos, vel, rad, pref, vmax, PARAMS["time_step"], PARAMS["neighbor_dist"],
             PARAMS["max_neighbors"], PARAMS["time_horizon"], None, None, precision,
         )  # fmt: skip
@@ -123,7 +123,8 @@ def main():
         rows.append(
             (
                 f"_orca_kernel {precision} (no validation), 1 scene x {N_AGENTS}",
-                _time_us(lambda args=args, out=out, lp3=lp3: _orca_kernel(*args, out, lp3), 20000),
+                _time_us(lambda args=args, out=out, lp3=lp3, o=obstacles: _orca_kernel(
+                    *args, out, lp3, o), 20000),
                 1,
             )
         )

@@ -35,6 +35,9 @@ KINEMATIC_TIMESTEP = 0.25
 DYNAMICS_MODES = ("dynamic", "kinematic")
 
 ROBOT_COLOR = (1.0, 0.55, 0.1, 1.0)
+OBSTACLE_COLOR = (0.45, 0.45, 0.48, 1.0)
+#: Height of the static pillars (m; their radius is set per episode).
+OBSTACLE_HEIGHT = 1.2
 ROBOT_GOAL_COLOR = (0.85, 0.1, 0.1, 1.0)
 
 
@@ -124,6 +127,7 @@ def build_arena_xml(
     dynamics: str = "dynamic",
     robot_body: AgentBody = ROBOT_BODY,
     human_body: AgentBody = HUMAN_BODY,
+    num_obstacles: int = 0,
 ) -> str:
     """Returns the MJCF string of an arena with one robot and `num_humans` humans.
 
@@ -133,14 +137,18 @@ def build_arena_xml(
         robot_body: physical parameters of the robot.
         human_body: physical parameters of every human (per-episode radii are set on the
             compiled model by the task).
+        num_obstacles: static pillars (``obstacle_0``, ...): vertical capsules fixed to the
+            world that agents collide with; the task places and sizes them per episode.
 
     Raises:
-        ValueError: on an unknown dynamics mode or a negative crowd size.
+        ValueError: on an unknown dynamics mode or a negative crowd size or obstacle count.
     """
     if dynamics not in DYNAMICS_MODES:
         raise ValueError(f"dynamics must be one of {DYNAMICS_MODES}, got {dynamics!r}")
     if not isinstance(num_humans, int) or num_humans < 0:
         raise ValueError(f"num_humans must be a non-negative int, got {num_humans!r}")
+    if not isinstance(num_obstacles, int) or num_obstacles < 0:
+        raise ValueError(f"num_obstacles must be a non-negative int, got {num_obstacles!r}")
     text = resources.files("scr_mj.assets").joinpath("arena.xml").read_bytes()
     root = etree.fromstring(text)
     option = root.find("option")
@@ -157,6 +165,13 @@ def build_arena_xml(
             worldbody, actuator, "human", f"_{i}", human_body, human_color(i, num_humans),
             dynamics,
         )
+    for k in range(num_obstacles):
+        half = OBSTACLE_HEIGHT / 2
+        etree.SubElement(
+            worldbody, "geom", name=f"obstacle_{k}", type="capsule",
+            size=_fmt(0.3, half - 0.3), pos=_fmt(0, 0, half), rgba=_fmt(*OBSTACLE_COLOR),
+            contype="1", conaffinity="1", condim="1", friction="0 0 0",
+        )
     return etree.tostring(root, pretty_print=True).decode()
 
 
@@ -165,7 +180,7 @@ def agent_elements(model) -> dict:
 
     Returns a dict of lists, robot first: ``names`` (``robot``, ``human_0``, ...), ``qpos`` and
     ``qvel`` (addresses of the x then y joint of each agent), ``ctrl`` (their actuators),
-    ``geoms`` and ``sites`` (goal markers).
+    ``geoms`` and ``sites`` (goal markers); and ``obstacles``, the static pillars' geoms.
 
     Raises:
         ValueError: if the model lacks an element an arena has.
@@ -192,4 +207,8 @@ def agent_elements(model) -> dict:
             out["ctrl"].append(find(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
         out["geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
         out["sites"].append(find(mujoco.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
+    out["obstacles"] = []
+    while (geom := mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM,
+                                     f"obstacle_{len(out['obstacles'])}")) >= 0:
+        out["obstacles"].append(geom)
     return out

@@ -71,7 +71,12 @@ def _policy_from_args(args):
         kwargs["safety_space"] = args.safety_space
     if args.weights is not None and not Path(args.weights).is_file():
         raise ValueError(f"weights file {args.weights!r} does not exist")
-    return make_policy(args.policy, weights=args.weights, **kwargs)
+    policy = make_policy(args.policy, weights=args.weights, **kwargs)
+    if getattr(args, "obstacles_unseen", False):
+        if not hasattr(policy, "obstacles_as_humans"):
+            raise ValueError(f"--obstacles-unseen applies to value policies, not {args.policy!r}")
+        policy.obstacles_as_humans = False
+    return policy
 
 
 def cmd_evaluate(args) -> int:
@@ -232,6 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help="count successes only within this time (the paper's 20 s)")
     evaluate.add_argument("--no-human-time", action="store_true",
                           help="skip running the humans on after successes")
+    evaluate.add_argument("--obstacles-unseen", action="store_true",
+                          help="value policies: do not show static obstacles to the network "
+                          "as standing humans (the default on tasks with obstacles)")
     evaluate.add_argument("--quiet", action="store_true", help="no progress bar")
     evaluate.set_defaults(func=cmd_evaluate)
 

@@ -1,4 +1,5 @@
-"""Distances between moving discs (compiled with numba: they run every control step).
+"""Distances between moving discs, and to static ones (compiled with numba: they run every
+control step).
 
 Agents move in straight lines between recorded instants (exactly so in kinematic mode, between
 physics substeps in dynamic mode). The smallest centre distance of two agents over such an
@@ -82,5 +83,58 @@ def candidate_min_surface_distances(positions, robot_next, human_next, radii, ac
             d = segment_origin_distance(
                 sx, sy, human_next[h, 0] - robot_next[k, 0], human_next[h, 1] - robot_next[k, 1]
             )
+            out[k] = min(out[k], d - surface)
+    return out
+
+
+@numba.njit(cache=True)
+def path_min_obstacle_distance(path, radius, obstacles) -> float:
+    """Minimum surface distance between a disc moving along a recorded path and static discs.
+
+    Args:
+        path: (T, 2) the disc's centre at T >= 1 instants (straight between them).
+        radius: the moving disc's radius.
+        obstacles: (M, 3) static discs (x, y, radius).
+
+    Returns:
+        min over the obstacles and the T - 1 segments of (centre distance - both radii); inf
+        if there is no obstacle.
+    """
+    best = np.inf
+    for o in range(obstacles.shape[0]):
+        sx = obstacles[o, 0] - path[0, 0]
+        sy = obstacles[o, 1] - path[0, 1]
+        centre = math.hypot(sx, sy)
+        for t in range(1, path.shape[0]):
+            ex = obstacles[o, 0] - path[t, 0]
+            ey = obstacles[o, 1] - path[t, 1]
+            centre = min(centre, segment_origin_distance(sx, sy, ex, ey))
+            sx, sy = ex, ey
+        best = min(best, centre - radius - obstacles[o, 2])
+    return best
+
+
+@numba.njit(cache=True)
+def candidate_min_obstacle_distances(start, ends, radius, obstacles):
+    """Minimum surface distance to static discs over one straight step for K candidate end
+    points of a moving disc.
+
+    Args:
+        start: (2,) the disc's centre at the start of the step.
+        ends: (K, 2) its candidate end points.
+        radius: the moving disc's radius.
+        obstacles: (M, 3) static discs (x, y, radius).
+
+    Returns:
+        (K,) array, inf where there is no obstacle.
+    """
+    out = np.full(ends.shape[0], np.inf)
+    for o in range(obstacles.shape[0]):
+        sx = obstacles[o, 0] - start[0]
+        sy = obstacles[o, 1] - start[1]
+        surface = radius + obstacles[o, 2]
+        for k in range(ends.shape[0]):
+            d = segment_origin_distance(sx, sy, obstacles[o, 0] - ends[k, 0],
+                                        obstacles[o, 1] - ends[k, 1])
             out[k] = min(out[k], d - surface)
     return out

@@ -8,7 +8,8 @@ distance 10 m, 10 neighbours, time horizon 5 s, time step 0.25 s. A human that h
 running ORCA with a preferred velocity that shrinks to zero: it hovers at its goal and still
 dodges. Because an agent's ORCA velocity depends only on its own parameters and the others'
 positions, velocities and radii, all these per-human problems are one `orca` call with a
-neighbour mask (who sees whom; the robot only when it is visible).
+neighbour mask (who sees whom; the robot only when it is visible). Static pillars, where a
+task has them, are avoided by everyone with all of the responsibility (`scr_mj.orca`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ TIME_HORIZON = 5.0
 
 @numba.njit(cache=True)
 def _crowd_velocities(positions, velocities, goals, radii, max_speeds, neighbor_mask, active,
-                      time_step, pref, out, lp3, commands):
+                      time_step, pref, out, lp3, obstacles, commands):
     """Fills `commands` (H, 2) with the humans' ORCA velocities; arrays as in the class."""
     for i in range(positions.shape[1]):
         # Preferred velocity: the vector to the goal, capped at unit norm (CrowdNav caps it at
@@ -44,7 +45,7 @@ def _crowd_velocities(positions, velocities, goals, radii, max_speeds, neighbor_
         pref[0, i, 0] = dx
         pref[0, i, 1] = dy
     _orca_kernel(positions, velocities, radii, radii, pref, max_speeds, neighbor_mask, True,
-                 time_step, NEIGHBOR_DIST, MAX_NEIGHBORS, TIME_HORIZON, out, lp3)
+                 time_step, NEIGHBOR_DIST, MAX_NEIGHBORS, TIME_HORIZON, out, lp3, obstacles)
     for h in range(commands.shape[0]):
         for k in range(2):
             commands[h, k] = out[0, h + 1, k] if active[h] else 0.0
@@ -64,10 +65,12 @@ class HumanCrowdPolicy:
         time_step: the control step (s).
         precision: ``"float64"``, or ``"float32"`` to compute exactly as RVO2 (and so
             CrowdNav) does, rounding included.
+        obstacles: (M, 3) static discs (x, y, radius) everyone avoids (`scr_mj.orca`), with
+            the same 1 cm margin as the agents; None: none.
     """
 
     def __init__(self, radii, v_prefs, goals, active, robot_visible: bool, time_step: float,
-                 precision: str = "float64"):
+                 precision: str = "float64", obstacles=None):
         if precision not in ("float64", "float32"):
             raise ValueError(f"orca_precision must be 'float64' or 'float32', got {precision!r}")
         self._dtype = np.float32 if precision == "float32" else np.float64
@@ -88,6 +91,9 @@ class HumanCrowdPolicy:
         self._pref = np.empty((1, n, 2))
         self._out = np.empty((1, n, 2))
         self._lp3 = np.empty((1, n), dtype=np.bool_)
+        obstacles = np.zeros((0, 3)) if obstacles is None else np.array(obstacles, dtype=float)
+        obstacles[:, 2] += ORCA_RADIUS_MARGIN
+        self._obstacles = np.ascontiguousarray(obstacles.reshape(1, -1, 3))
 
     def velocities(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """(H, 2) new velocities of the humans from (1 + H, 2) current agent states."""
@@ -97,7 +103,7 @@ class HumanCrowdPolicy:
             np.ascontiguousarray(positions, dtype=self._dtype).reshape(1, -1, 2),
             np.ascontiguousarray(velocities, dtype=float).reshape(1, -1, 2),
             self._goals, self._radii, self._max_speeds, self.neighbor_mask, self.active,
-            self._time_step, self._pref, self._out, self._lp3, commands,
+            self._time_step, self._pref, self._out, self._lp3, self._obstacles, commands,
         )
         return commands
 

@@ -77,7 +77,7 @@ class FlatSGD(torch.optim.SGD):
     def _adopt_buffers(self) -> None:
         """Points the state's momentum buffers at views of the flat buffer (copying their
         values in), so `state_dict` reports them in torch's format."""
-        for p, view in zip(self._params, self._views(self._flat_buf)):
+        for p, view in zip(self._params, self._views(self._flat_buf), strict=True):
             buf = self.state[p].get("momentum_buffer")
             if buf is not None and buf.data_ptr() != view.data_ptr():
                 view.copy_(buf)

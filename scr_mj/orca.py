@@ -1,9 +1,11 @@
-"""ORCA velocity computation (agents only), reproducing RVO2's ``RVOSimulator::doStep``.
+"""ORCA velocity computation, reproducing RVO2's ``RVOSimulator::doStep`` (agents; static
+discs as an option).
 
 This module is a from-scratch, numba-compiled implementation of the velocity update that the
 RVO2 library (van den Berg, Guy, Snape, Lin, Manocha; the C++ library wrapped by the ``pyrvo``
-and ``Python-RVO2`` packages and used by CrowdNav) performs in ``doStep()``, restricted to
-agent-agent interactions (no static obstacles). For every agent ``i`` it reproduces:
+and ``Python-RVO2`` packages and used by CrowdNav) performs in ``doStep()`` for agent-agent
+interactions (RVO2's polygon obstacles are not implemented; static discs are, see
+``obstacles`` in :func:`orca_velocities`). For every agent ``i`` it reproduces:
 
 1. **Neighbour selection** (``KdTree::computeAgentNeighbors`` / ``Agent::insertAgentNeighbor``):
    the ``max_neighbors`` nearest *other* agents whose squared distance is strictly below
@@ -202,14 +204,16 @@ def _lp2(dx, dy, px, py, n_lines, radius, opt_x, opt_y, direction_opt):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _lp3(dx, dy, px, py, n_lines, begin_line, radius, rx, ry, qdx, qdy, qpx, qpy):
-    """Infeasible case (RVO2 ``linearProgram3`` with no obstacle lines).
+def _lp3(dx, dy, px, py, n_lines, n_obst, begin_line, radius, rx, ry, qdx, qdy, qpx, qpy):
+    """Infeasible case (RVO2 ``linearProgram3``).
 
     Starting from ``(rx, ry)`` (the partial result of :func:`_lp2`, which failed on line
     ``begin_line``), finds the velocity that minimises the maximum penetration into the
     half-planes, by solving, for each line that is violated more than the current distance, a
-    direction-optimising 2-D program on the bisector lines ("projected lines"). ``qdx, qdy,
-    qpx, qpy`` are scratch arrays with room for ``n_lines`` lines. Returns ``(x, y)``.
+    direction-optimising 2-D program on the bisector lines ("projected lines"). The first
+    ``n_obst`` lines are static obstacles': they stay hard constraints (copied as they are
+    into every projected program). ``qdx, qdy, qpx, qpy`` are scratch arrays with room for
+    ``n_lines`` lines. Returns ``(x, y)``.
     """
     F = dx.dtype.type
     zero = F(0.0)
@@ -225,7 +229,13 @@ def _lp3(dx, dy, px, py, n_lines, begin_line, radius, rx, ry, qdx, qdy, qpx, qpy
         if idx * (ipy - ry) - idy * (ipx - rx) > distance:
             # The result does not satisfy line i: build the projected lines.
             m = 0
-            for j in range(i):
+            for j in range(n_obst):
+                qdx[m] = dx[j]
+                qdy[m] = dy[j]
+                qpx[m] = px[j]
+                qpy[m] = py[j]
+                m += 1
+            for j in range(n_obst, i):
                 determinant = idx * dy[j] - idy * dx[j]  # det(dir_i, dir_j)
                 if abs(determinant) <= eps:
                     if idx * dx[j] + idy * dy[j] > zero:
@@ -260,6 +270,64 @@ def _lp3(dx, dy, px, py, n_lines, begin_line, radius, rx, ry, qdx, qdy, qpx, qpy
 # --------------------------------------------------------------------------------------------
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _orca_u(rpx, rpy, rvx, rvy, dist_sq, comb_r, inv_time_horizon, inv_time_step, zero, one):
+    """RVO2's ORCA construction for one pair (``Agent::computeNewVelocity``): relative
+    position ``rp`` (other - self), relative velocity ``rv`` (self - other), squared centre
+    distance and combined radius (all in the kernel's dtype F, as are ``zero`` and ``one``).
+    Returns ``(ux, uy, dirx, diry)``: the smallest change of relative velocity out of the
+    velocity obstacle, and the ORCA line's direction."""
+    comb_r_sq = comb_r * comb_r
+
+    if dist_sq > comb_r_sq:
+        # No collision. w: from the cut-off circle centre to the relative velocity.
+        wx = rvx - inv_time_horizon * rpx
+        wy = rvy - inv_time_horizon * rpy
+        w_len_sq = wx * wx + wy * wy
+        dot = wx * rpx + wy * rpy
+        if dot < zero and dot * dot > comb_r_sq * w_len_sq:
+            # Project on the cut-off circle.
+            w_len = np.sqrt(w_len_sq)
+            inv_w = one / w_len
+            uwx = wx * inv_w
+            uwy = wy * inv_w
+            dirx = uwy
+            diry = -uwx
+            scale = comb_r * inv_time_horizon - w_len
+            ux = scale * uwx
+            uy = scale * uwy
+        else:
+            # Project on the legs.
+            leg = np.sqrt(dist_sq - comb_r_sq)
+            inv_d = one / dist_sq
+            if rpx * wy - rpy * wx > zero:
+                # left leg
+                dirx = (rpx * leg - rpy * comb_r) * inv_d
+                diry = (rpx * comb_r + rpy * leg) * inv_d
+            else:
+                # right leg
+                dirx = -((rpx * leg + rpy * comb_r) * inv_d)
+                diry = -((-rpx * comb_r + rpy * leg) * inv_d)
+            proj = rvx * dirx + rvy * diry
+            ux = proj * dirx - rvx
+            uy = proj * diry - rvy
+    else:
+        # Collision: project on the cut-off circle of time time_step.
+        wx = rvx - inv_time_step * rpx
+        wy = rvy - inv_time_step * rpy
+        w_len = np.sqrt(wx * wx + wy * wy)
+        inv_w = one / w_len
+        uwx = wx * inv_w
+        uwy = wy * inv_w
+        dirx = uwy
+        diry = -uwx
+        scale = comb_r * inv_time_step - w_len
+        ux = scale * uwx
+        uy = scale * uwy
+
+    return ux, uy, dirx, diry
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _orca_kernel(
     positions,
@@ -276,6 +344,7 @@ def _orca_kernel(
     time_horizon,
     out,
     lp3_used,
+    obstacles,
 ):
     """Compiled ORCA step for a batch of scenes; writes the new velocities into ``out``.
 
@@ -294,6 +363,8 @@ def _orca_kernel(
       ``max_neighbors`` >= 0: int
     - ``lp3_used``: bool ``(B, N)``, set to whether agent's linear program was infeasible and
       ``linearProgram3`` was run (diagnostics).
+    - ``obstacles``: ``(B, M, 3)`` static discs (x, y, radius), M >= 0 (``np.zeros((1, 0,
+      3))`` for none when B is 1, or ``(B, 0, 3)``); see :func:`orca_velocities`.
 
     **The precision is the dtype of** ``positions``: float64 gives the float64 computation
     (``precision="float64"``), float32 the RVO2-exact float32 one (``precision="float32"``).
@@ -308,10 +379,10 @@ def _orca_kernel(
     ``out`` must not alias ``velocities``. Typical use, with arrays allocated once::
 
         out = np.empty((B, N, 2)); lp3 = np.empty((B, N), bool)
-        no_mask = np.zeros((1, 1, 1), bool)
+        no_mask = np.zeros((1, 1, 1), bool); no_obstacles = np.zeros((B, 0, 3))
         # every control step, after filling positions, velocities, ... in place:
         _orca_kernel(positions, velocities, radii, radii, pref_velocities, max_speeds,
-                     no_mask, False, 0.25, 10.0, 10, 5.0, out, lp3)
+                     no_mask, False, 0.25, 10.0, 10, 5.0, out, lp3, no_obstacles)
     """
     F = positions.dtype.type
     zero = F(0.0)
@@ -323,7 +394,8 @@ def _orca_kernel(
     k_max = min(max_neighbors, n_agents - 1)
     if k_max < 0:
         k_max = 0
-    cap = max(k_max, 1)
+    n_obstacles = obstacles.shape[1]
+    cap = max(k_max + n_obstacles, 1)
 
     dtype = positions.dtype
     nb_idx = np.empty(cap, dtype=np.int64)
@@ -337,7 +409,8 @@ def _orca_kernel(
     qpx = np.empty(cap, dtype=dtype)
     qpy = np.empty(cap, dtype=dtype)
 
-    inv_time_horizon = one / F(time_horizon)
+    time_horizon_f = F(time_horizon)
+    inv_time_horizon = one / time_horizon_f
     inv_time_step = one / F(time_step)
     nd = F(neighbor_dist)
     range_sq0 = nd * nd
@@ -375,6 +448,27 @@ def _orca_kernel(
                         if n_nb == k_max:
                             range_sq = nb_dist[n_nb - 1]
 
+            # ---- static obstacles first (RVO2 puts obstacle lines first): a disc within
+            # reach over the time horizon gives the agent's ORCA line for a neighbour at rest
+            # that does not avoid, with all of the responsibility (u instead of u / 2).
+            max_speed = F(max_speeds[b, i])
+            n_obst = 0
+            for o in range(n_obstacles):
+                rpx = F(obstacles[b, o, 0]) - pix
+                rpy = F(obstacles[b, o, 1]) - piy
+                comb_r = r_own + F(obstacles[b, o, 2])
+                reach = time_horizon_f * max_speed + comb_r
+                dist_sq = rpx * rpx + rpy * rpy
+                if not dist_sq < reach * reach:
+                    continue
+                ux, uy, dirx, diry = _orca_u(rpx, rpy, vix, viy, dist_sq, comb_r,
+                                             inv_time_horizon, inv_time_step, zero, one)
+                ldx[n_obst] = dirx
+                ldy[n_obst] = diry
+                lpx[n_obst] = vix + ux
+                lpy[n_obst] = viy + uy
+                n_obst += 1
+
             # ---- ORCA half-planes, one per neighbour, in order of increasing distance.
             for k in range(n_nb):
                 j = nb_idx[k]
@@ -384,68 +478,24 @@ def _orca_kernel(
                 rvy = viy - F(velocities[b, j, 1])
                 dist_sq = rpx * rpx + rpy * rpy
                 comb_r = r_own + F(radii[b, j])
-                comb_r_sq = comb_r * comb_r
-
-                if dist_sq > comb_r_sq:
-                    # No collision. w: from the cut-off circle centre to the relative velocity.
-                    wx = rvx - inv_time_horizon * rpx
-                    wy = rvy - inv_time_horizon * rpy
-                    w_len_sq = wx * wx + wy * wy
-                    dot = wx * rpx + wy * rpy
-                    if dot < zero and dot * dot > comb_r_sq * w_len_sq:
-                        # Project on the cut-off circle.
-                        w_len = np.sqrt(w_len_sq)
-                        inv_w = one / w_len
-                        uwx = wx * inv_w
-                        uwy = wy * inv_w
-                        dirx = uwy
-                        diry = -uwx
-                        scale = comb_r * inv_time_horizon - w_len
-                        ux = scale * uwx
-                        uy = scale * uwy
-                    else:
-                        # Project on the legs.
-                        leg = np.sqrt(dist_sq - comb_r_sq)
-                        inv_d = one / dist_sq
-                        if rpx * wy - rpy * wx > zero:
-                            # left leg
-                            dirx = (rpx * leg - rpy * comb_r) * inv_d
-                            diry = (rpx * comb_r + rpy * leg) * inv_d
-                        else:
-                            # right leg
-                            dirx = -((rpx * leg + rpy * comb_r) * inv_d)
-                            diry = -((-rpx * comb_r + rpy * leg) * inv_d)
-                        proj = rvx * dirx + rvy * diry
-                        ux = proj * dirx - rvx
-                        uy = proj * diry - rvy
-                else:
-                    # Collision: project on the cut-off circle of time time_step.
-                    wx = rvx - inv_time_step * rpx
-                    wy = rvy - inv_time_step * rpy
-                    w_len = np.sqrt(wx * wx + wy * wy)
-                    inv_w = one / w_len
-                    uwx = wx * inv_w
-                    uwy = wy * inv_w
-                    dirx = uwy
-                    diry = -uwx
-                    scale = comb_r * inv_time_step - w_len
-                    ux = scale * uwx
-                    uy = scale * uwy
-
-                ldx[k] = dirx
-                ldy[k] = diry
-                lpx[k] = vix + half * ux
-                lpy[k] = viy + half * uy
+                ux, uy, dirx, diry = _orca_u(rpx, rpy, rvx, rvy, dist_sq, comb_r,
+                                             inv_time_horizon, inv_time_step, zero, one)
+                line = n_obst + k
+                ldx[line] = dirx
+                ldy[line] = diry
+                lpx[line] = vix + half * ux
+                lpy[line] = viy + half * uy
 
             # ---- linear programs.
-            max_speed = F(max_speeds[b, i])
+            n_lines = n_obst + n_nb
             fail, rx, ry = _lp2(
-                ldx, ldy, lpx, lpy, n_nb, max_speed,
+                ldx, ldy, lpx, lpy, n_lines, max_speed,
                 F(pref_velocities[b, i, 0]), F(pref_velocities[b, i, 1]), False,
             )  # fmt: skip
-            infeasible = fail < n_nb
+            infeasible = fail < n_lines
             if infeasible:
-                rx, ry = _lp3(ldx, ldy, lpx, lpy, n_nb, fail, max_speed, rx, ry, qdx, qdy, qpx, qpy)
+                rx, ry = _lp3(ldx, ldy, lpx, lpy, n_lines, n_obst, fail, max_speed, rx, ry,
+                              qdx, qdy, qpx, qpy)
             out[b, i, 0] = rx
             out[b, i, 1] = ry
             lp3_used[b, i] = infeasible
@@ -551,13 +601,15 @@ def _check_precision(precision):
 def _prepare(
     positions, velocities, radii, pref_velocities, max_speeds, time_step, neighbor_dist,
     max_neighbors, time_horizon, neighbor_mask, safety_space, precision="float64",
+    obstacles=None,
 ):  # fmt: skip
     """Validate and convert the inputs of :func:`orca_velocities`.
 
-    Returns ``(batch_shape, args)`` where ``args`` are the leading arguments of
-    :func:`_orca_kernel` (everything except ``out`` and ``lp3_used``): float64 arrays, except
-    for ``precision="float32"`` the positions, cast to float32 (which makes the kernel compute
-    in float32, rounding the other inputs to float32 as it reads them).
+    Returns ``(batch_shape, args, obstacles)`` where ``args`` are the leading arguments of
+    :func:`_orca_kernel` (everything before ``out`` and ``lp3_used``) and ``obstacles`` its
+    last: float64 arrays, except for ``precision="float32"`` the positions, cast to float32
+    (which makes the kernel compute in float32, rounding the other inputs to float32 as it
+    reads them).
     """
     dtype = _check_precision(precision)
     pos = _as_float_array("positions", positions)
@@ -649,7 +701,27 @@ def _prepare(
     if dtype is np.float32:
         pos3 = pos3.astype(np.float32)
     args = (pos3, vel3, rad2, own2, pref3, vmax2, mask, use_mask, dt, nd, max_nb, th)
-    return batch_shape, args
+    return batch_shape, args, _prepare_obstacles(obstacles, batch_shape, nb, limit)
+
+
+def _prepare_obstacles(obstacles, batch_shape, nb, limit) -> np.ndarray:
+    """The ``(nb, M, 3)`` float64 obstacle array of the kernel from ``None``, ``(M, 3)``
+    (shared by every scene) or ``batch_shape + (M, 3)``."""
+    if obstacles is None:
+        return np.zeros((nb, 0, 3))
+    obs = _as_float_array("obstacles", obstacles)
+    if obs.ndim == 2 and obs.shape[1] == 3:
+        obs = np.broadcast_to(obs, (nb, *obs.shape))
+    elif obs.shape[:-2] == batch_shape and obs.ndim >= 2 and obs.shape[-1] == 3:
+        obs = obs.reshape(nb, -1, 3)
+    else:
+        raise ValueError(f"obstacles must have shape (M, 3) or {batch_shape + ('M', 3)} "
+                         f"(x, y, radius), got {obs.shape}")
+    if not np.all(np.isfinite(obs)) or np.any(np.abs(obs) >= limit):
+        raise ValueError("obstacles must be finite")
+    if np.any(obs[..., 2] < 0):
+        raise ValueError(f"obstacle radii must be >= 0, got {obs[..., 2].min()!r}")
+    return np.ascontiguousarray(obs)
 
 
 def orca_velocities(
@@ -666,13 +738,15 @@ def orca_velocities(
     neighbor_mask=None,
     safety_space=None,
     precision="float64",
+    obstacles=None,
 ) -> np.ndarray:
     """New ORCA velocities for every agent, as RVO2's ``RVOSimulator::doStep()`` sets them.
 
     Every agent ``j`` of a scene is treated as an RVO2 agent with the given position, velocity,
     radius, max speed and preferred velocity, and the simulator parameters ``neighbor_dist``,
-    ``max_neighbors``, ``time_horizon`` and ``time_step`` (no obstacles). Positions are not
-    advanced; only the velocities RVO2 would assign are returned.
+    ``max_neighbors``, ``time_horizon`` and ``time_step``. Positions are not advanced; only
+    the velocities RVO2 would assign are returned. Without ``obstacles`` the result is RVO2's
+    (see the module docstring).
 
     Args:
         positions: ``(..., N, 2)`` agent positions (m). Any number of leading batch dimensions
@@ -696,6 +770,12 @@ def orca_velocities(
             input to float32 (``radii + safety_space`` is summed in float64 first) and
             performs every operation in float32 exactly as RVO2's C++ does, reproducing its
             result bit for bit (see "Precision" in the module docstring).
+        obstacles: optional static discs ``(M, 3)`` (x, y, radius; shared by every scene) or
+            ``(..., M, 3)``. An agent treats a disc it can reach within ``time_horizon`` as a
+            neighbour at rest that does not avoid it: the ORCA line of that pair with all of
+            the responsibility (RVO2's own obstacles are polygons; it likewise takes full
+            responsibility for them, puts their lines first and keeps them as hard
+            constraints in ``linearProgram3``, as done here).
 
     Returns:
         float64 array ``(..., N, 2)`` of new velocities (in float32 mode, the float32 values
@@ -707,14 +787,14 @@ def orca_velocities(
             ``max_neighbors < 0``, an unknown ``precision``, or (float32 mode) values that
             overflow float32; the message names the argument.
     """
-    batch_shape, args = _prepare(
+    batch_shape, args, obs = _prepare(
         positions, velocities, radii, pref_velocities, max_speeds, time_step, neighbor_dist,
-        max_neighbors, time_horizon, neighbor_mask, safety_space, precision,
+        max_neighbors, time_horizon, neighbor_mask, safety_space, precision, obstacles,
     )  # fmt: skip
     pos3 = args[0]
     out = np.empty(pos3.shape, dtype=np.float64)
     lp3_used = np.empty(pos3.shape[:2], dtype=np.bool_)
-    _orca_kernel(*args, out, lp3_used)
+    _orca_kernel(*args, out, lp3_used, obs)
     return out.reshape(batch_shape + (pos3.shape[1], 2))
 
 
@@ -723,11 +803,11 @@ def _orca_velocities_debug(positions, velocities, radii, pref_velocities, max_sp
     agents' linear program was infeasible (``linearProgram3`` was run). For tests/diagnostics."""
     kw = dict(neighbor_dist=10.0, max_neighbors=10, time_horizon=5.0)
     kw.update(kwargs)
-    batch_shape, args = _prepare(
+    batch_shape, args, obs = _prepare(
         positions, velocities, radii, pref_velocities, max_speeds, kw.pop("time_step"),
         kw.pop("neighbor_dist"), kw.pop("max_neighbors"), kw.pop("time_horizon"),
         kw.pop("neighbor_mask", None), kw.pop("safety_space", None),
-        kw.pop("precision", "float64"),
+        kw.pop("precision", "float64"), kw.pop("obstacles", None),
     )  # fmt: skip
     if kw:
         raise TypeError(f"unexpected keyword arguments: {sorted(kw)}")
@@ -735,5 +815,5 @@ def _orca_velocities_debug(positions, velocities, radii, pref_velocities, max_sp
     n = pos3.shape[1]
     out = np.empty(pos3.shape, dtype=np.float64)
     lp3_used = np.empty(pos3.shape[:2], dtype=np.bool_)
-    _orca_kernel(*args, out, lp3_used)
+    _orca_kernel(*args, out, lp3_used, obs)
     return out.reshape(batch_shape + (n, 2)), lp3_used.reshape(batch_shape + (n,))

@@ -18,6 +18,10 @@ CASE_SEED_OFFSETS = {"train": 2000, "val": 0, "test": 1000}
 CASE_COUNTS = {"train": int(np.iinfo(np.uint32).max) - 2000, "val": 100, "test": 500}
 PHASES = tuple(CASE_SEED_OFFSETS)
 
+#: Draws rejected for overlapping an obstacle before a scene gives up (obstacles that leave
+#: no room).
+MAX_OBSTACLE_REJECTIONS = 100_000
+
 #: The robot's start and goal in every CrowdNav scene.
 ROBOT_START = (0.0, -4.0)
 ROBOT_GOAL = (0.0, 4.0)
@@ -36,6 +40,9 @@ class SceneParams:
         human_radius: human disc radius when attributes are not randomised (m).
         human_v_pref: human preferred speed when attributes are not randomised (m/s).
         randomize_attributes: draw each human's v_pref ~ U(0.5, 1.5) and radius ~ U(0.3, 0.5).
+        obstacles: static discs ``((x, y, radius), ...)`` in every scene. Drawn humans start
+            and end clear of them (by the draws' clearance rule: redrawn otherwise, so with
+            obstacles the cases are no longer CrowdNav's); none by default.
     """
 
     circle_radius: float = 4.0
@@ -46,6 +53,7 @@ class SceneParams:
     human_radius: float = 0.3
     human_v_pref: float = 1.0
     randomize_attributes: bool = False
+    obstacles: tuple = ()
 
 
 @dataclasses.dataclass
@@ -60,16 +68,22 @@ class Scene:
     human_goals: np.ndarray  # (H, 2)
     human_radii: np.ndarray  # (H,)
     human_v_prefs: np.ndarray  # (H,)
+    obstacles: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # (M, 3)
 
     @property
     def human_num(self) -> int:
         return len(self.human_radii)
 
+    @property
+    def obstacle_num(self) -> int:
+        return len(self.obstacles)
+
     @classmethod
     def make(cls, robot_position, robot_goal, human_positions=(), human_goals=(),
              human_radius: float = 0.3, human_v_pref: float = 1.0, robot_radius: float = 0.3,
-             robot_v_pref: float = 1.0) -> Scene:
-        """A hand-made scene, e.g. a scripted test situation; all humans alike."""
+             robot_v_pref: float = 1.0, obstacles=()) -> Scene:
+        """A hand-made scene, e.g. a scripted test situation; all humans alike; `obstacles`
+        static discs (x, y, radius)."""
         hp = np.asarray(human_positions, dtype=float).reshape(-1, 2)
         hg = np.asarray(human_goals, dtype=float).reshape(-1, 2)
         if hp.shape != hg.shape:
@@ -79,8 +93,24 @@ class Scene:
             robot_goal=np.asarray(robot_goal, dtype=float),
             robot_radius=float(robot_radius), robot_v_pref=float(robot_v_pref),
             human_positions=hp, human_goals=hg, human_radii=np.full(len(hp), human_radius),
-            human_v_prefs=np.full(len(hp), human_v_pref),
+            human_v_prefs=np.full(len(hp), human_v_pref), obstacles=as_obstacles(obstacles),
         )
+
+
+def as_obstacles(obstacles) -> np.ndarray:
+    """Static discs as an (M, 3) float array (x, y, radius).
+
+    Raises:
+        ValueError: if they are not finite triples with positive radii.
+    """
+    try:
+        array = np.array(obstacles, dtype=float).reshape(-1, 3)
+    except (TypeError, ValueError):
+        raise ValueError(f"obstacles must be (x, y, radius) triples, got {obstacles!r}") from None
+    if not np.isfinite(array).all() or (array[:, 2] <= 0).any():
+        raise ValueError(f"obstacles must be finite (x, y, radius) with radius > 0, got "
+                         f"{array.tolist()!r}")
+    return array
 
 
 class _Builder:
@@ -92,6 +122,8 @@ class _Builder:
         # Placed agents: [px, py, gx, gy, radius]; the robot counts as the first agent.
         self.agents = [(*ROBOT_START, *ROBOT_GOAL, params.robot_radius)]
         self.v_prefs: list[float] = []
+        self.obstacles = as_obstacles(params.obstacles)
+        self.rejections = 0  # draws rejected for an obstacle
 
     def _attributes(self) -> tuple[float, float]:
         if self.params.randomize_attributes:
@@ -109,6 +141,18 @@ class _Builder:
                     return False
         return True
 
+    def _off_obstacles(self, x: float, y: float, radius: float) -> bool:
+        """True if a disc at (x, y) keeps the clearance to every obstacle (no obstacle: True,
+        without a draw, so CrowdNav's cases are unchanged)."""
+        for ox, oy, r in self.obstacles:
+            if np.hypot(x - ox, y - oy) < radius + r + self.params.discomfort_dist:
+                self.rejections += 1
+                if self.rejections > MAX_OBSTACLE_REJECTIONS:
+                    raise ValueError(f"no room for the humans clear of the obstacles "
+                                     f"{self.obstacles.tolist()}")
+                return False
+        return True
+
     def add(self, px, py, gx, gy, radius, v_pref):
         self.agents.append((px, py, gx, gy, radius))
         self.v_prefs.append(v_pref)
@@ -123,7 +167,8 @@ class _Builder:
             px = p.circle_radius * np.cos(angle) + px_noise
             py = p.circle_radius * np.sin(angle) + py_noise
             # CrowdNav rejects a start near an earlier agent's position or goal.
-            if self._clear(px, py, radius, (0, 2)):
+            if (self._clear(px, py, radius, (0, 2)) and self._off_obstacles(px, py, radius)
+                    and self._off_obstacles(-px, -py, radius)):
                 break
         self.add(px, py, -px, -py, radius, v_pref)
 
@@ -134,12 +179,12 @@ class _Builder:
         while True:
             px = rng.random_sample() * p.square_width * 0.5 * sign
             py = (rng.random_sample() - 0.5) * p.square_width
-            if self._clear(px, py, radius, (0,)):
+            if self._clear(px, py, radius, (0,)) and self._off_obstacles(px, py, radius):
                 break
         while True:
             gx = rng.random_sample() * p.square_width * 0.5 * -sign
             gy = (rng.random_sample() - 0.5) * p.square_width
-            if self._clear(gx, gy, radius, (2,)):
+            if self._clear(gx, gy, radius, (2,)) and self._off_obstacles(gx, gy, radius):
                 break
         self.add(px, py, gx, gy, radius, v_pref)
 
@@ -150,7 +195,7 @@ class _Builder:
         while True:
             px = rng.random_sample() * width * 0.5 * sign
             py = (rng.random_sample() - 0.5) * height
-            if self._clear(px, py, radius, (0,)):
+            if self._clear(px, py, radius, (0,)) and self._off_obstacles(px, py, radius):
                 break
         self.add(px, py, px, py, radius, v_pref)
 
@@ -166,6 +211,7 @@ class _Builder:
             human_goals=humans[:, 2:4].copy(),
             human_radii=humans[:, 4].copy(),
             human_v_prefs=np.array(self.v_prefs, dtype=float),
+            obstacles=self.obstacles.copy(),
         )
 
 

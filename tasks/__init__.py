@@ -39,6 +39,11 @@ from .crowd_nav import (
 
 SUITE = containers.TaggedTasks()
 
+#: The pillars of `circle_crossing_pillars` (x, y, radius in m): one on the robot's straight
+#: path at the centre, where the crossing humans meet, and two beside it; all inside the
+#: start circle, so every CrowdNav circle-crossing draw stays clear of them.
+PILLARS = ((0.0, 0.0, 0.4), (-1.6, 1.4, 0.3), (1.6, -1.4, 0.3))
+
 __all__ = [
     "ALL_TASKS", "CONTROL_TIMESTEP", "CrowdNavTask", "EVENTS", "HUMAN_FIELDS", "Lookahead",
     "Physics", "ROBOT_FIELDS", "StepInfo", "SUITE", "load", "make_environment",
@@ -50,8 +55,8 @@ _TASK_KWARGS = frozenset(inspect.signature(CrowdNavTask.__init__).parameters) - 
 
 
 @functools.lru_cache(maxsize=16)
-def _arena_xml(num_humans: int, dynamics: str) -> str:
-    return arena.build_arena_xml(num_humans, dynamics)
+def _arena_xml(num_humans: int, dynamics: str, num_obstacles: int) -> str:
+    return arena.build_arena_xml(num_humans, dynamics, num_obstacles=num_obstacles)
 
 
 def make_environment(
@@ -80,7 +85,8 @@ def make_environment(
         scene_rule=scene_rule, time_limit=time_limit, control_timestep=control_timestep,
         random=random, **task_kwargs,
     )
-    physics = Physics.from_xml_string(_arena_xml(task.max_humans, task.dynamics))
+    physics = Physics.from_xml_string(_arena_xml(task.max_humans, task.dynamics,
+                                                 task.max_obstacles))
     if task.dynamics == "dynamic":
         substeps = max(1, round(control_timestep / arena.DYNAMIC_TIMESTEP))
     else:
@@ -125,6 +131,9 @@ _TASKS = {
     "static": ("static", {}, {}, ("extra",)),
     # The user study's scene: one human crossing the robot's path at 90 degrees.
     "crossing_90": ("crossing_90", {}, {"human_num": 1}, ("interactive",)),
+    # Circle crossing around three static pillars, one on the robot's straight path.
+    "circle_crossing_pillars": ("circle_crossing", {}, {"obstacles": PILLARS},
+                                ("benchmarking", "obstacles")),
 }
 
 for _name, (_rule, _fixed, _defaults, _tags) in _TASKS.items():

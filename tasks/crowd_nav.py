@@ -8,12 +8,13 @@ Every control step (0.25 s):
    when visible, at their current velocities), becomes the command of its servos;
 3. MuJoCo integrates the physics substeps (``dynamic``: force-limited servos and contacts;
    ``kinematic``: velocities held exactly, CrowdNav's ``p += v * dt``);
-4. the task measures the step's minimum surface distance robot-human over the whole step
-   (continuous, between the recorded substep states), and decides the event: collision
-   (distance < 0), success (robot within its radius of its goal at the end of the step),
-   timeout (time limit reached), discomfort (distance < 0.2 m), or none; then the reward by the
-   chosen preset. Collision and success end the episode with discount 0; a timeout ends it with
-   discount 1 (a truncation, done by dm_control's time limit).
+4. the task measures the step's minimum surface distance robot-human (and robot-obstacle, on
+   tasks with static pillars) over the whole step (continuous, between the recorded substep
+   states), and decides the event: collision (either distance < 0), success (robot within
+   its radius of its goal at the end of the step), timeout (time limit reached), discomfort
+   (distance to a human < 0.2 m), or none; then the reward by the chosen preset. Collision
+   and success end the episode with discount 0; a timeout ends it with discount 1 (a
+   truncation, done by dm_control's time limit).
 
 Differences from CrowdNav, on purpose: collision is the true minimum distance over the step
 with the humans' *new* velocities (CrowdNav sweeps their previous ones); the time limit is 25 s
@@ -36,13 +37,20 @@ from dm_control.suite import base
 from dm_env import specs
 
 from scr_mj import arena, rewards, scenes
-from scr_mj.geometry import candidate_min_surface_distances, path_min_surface_distance
+from scr_mj.geometry import (
+    candidate_min_obstacle_distances,
+    candidate_min_surface_distances,
+    path_min_obstacle_distance,
+    path_min_surface_distance,
+)
 from scr_mj.humans import HumanCrowdPolicy
 
 CONTROL_TIMESTEP = 0.25
 DEFAULT_TIME_LIMIT = 25.0
-#: Where humans that are not in the current scene are parked (far outside the arena).
+#: Where humans that are not in the current scene are parked (far outside the arena); unused
+#: obstacle pillars stand 10 m beyond them.
 PARKING_ORIGIN = np.array([100.0, 100.0])
+OBSTACLE_PARKING = PARKING_ORIGIN + np.array([0.0, 10.0])
 
 _BAD_QACC = int(mj.mjtWarning.mjWARN_BADQACC)
 
@@ -74,6 +82,7 @@ def _step_events(d_min, reached, timeout, discomfort_dist):
 # Observation layout (documented for users; the rows of `robot` and of `humans`).
 ROBOT_FIELDS = ("px", "py", "vx", "vy", "radius", "gx", "gy", "v_pref", "theta")
 HUMAN_FIELDS = ("px", "py", "vx", "vy", "radius")
+OBSTACLE_FIELDS = ("px", "py", "radius")
 
 
 def _as_slice(indices):
@@ -142,7 +151,7 @@ class Physics(mujoco.Physics):
         return dict(
             names=e["names"], num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
             qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]), geoms=np.array(e["geoms"]),
-            sites=np.array(e["sites"]),
+            sites=np.array(e["sites"]), obstacles=np.array(e["obstacles"], dtype=int),
         )
 
     # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
@@ -189,6 +198,25 @@ class Physics(mujoco.Physics):
         """Moves the goal marker sites to (1 + H, 2) goals (robot first)."""
         sites = self._layout()["sites"]
         self.model.site_pos[sites, :2] = np.asarray(goals, dtype=float)
+
+    # -- static obstacles (pillars) -----------------------------------------------------------
+    def num_obstacles(self) -> int:
+        """Number of obstacle pillars in the model (the task's maximum)."""
+        return len(self._layout()["obstacles"])
+
+    def obstacles(self) -> np.ndarray:
+        """(M, 3) the pillars' (x, y, radius), parked ones included."""
+        geoms = self._layout()["obstacles"]
+        return np.concatenate([self.model.ptr.geom_pos[geoms, :2],
+                               self.model.ptr.geom_size[geoms, :1]], axis=1)
+
+    def set_obstacles(self, obstacles) -> None:
+        """Places and sizes the pillars: (M, 3) rows (x, y, radius), one per pillar."""
+        geoms = self._layout()["obstacles"]
+        obstacles = np.asarray(obstacles, dtype=float).reshape(len(geoms), 3)
+        self.model.geom_pos[geoms, :2] = obstacles[:, :2]
+        self.model.geom_size[geoms, 0] = obstacles[:, 2]
+        self.model.geom_rbound[geoms] = obstacles[:, 2] + self.model.geom_size[geoms, 1]
 
     # -- named accessors ---------------------------------------------------------------------
     def robot_position(self) -> np.ndarray:
@@ -247,6 +275,8 @@ class StepInfo:
         min_distance: minimum surface distance robot-human over the step (m; inf: no humans).
         discomfort: whether 0 <= min_distance < discomfort distance (also on terminal steps).
         human_commands: (H, 2) the ORCA velocities the humans were commanded.
+        obstacle_distance: minimum surface distance robot-obstacle over the step (m; inf: no
+            obstacles). Below 0 it is a collision.
     """
 
     event: str
@@ -255,6 +285,7 @@ class StepInfo:
     min_distance: float
     discomfort: bool
     human_commands: np.ndarray
+    obstacle_distance: float = float("inf")
 
 
 Lookahead = collections.namedtuple(
@@ -271,7 +302,8 @@ Attributes:
     rewards: (K,) each candidate's reward.
     dones: (K,) whether the episode would end (collision, success or time limit).
     events: (K,) each candidate's event, as indices into `EVENTS`.
-    min_distances: (K,) each candidate's minimum surface distance over the step.
+    min_distances: (K,) each candidate's minimum surface distance to the humans over the step
+        (the distance to an obstacle where that one is hit: negative).
 """
 
 
@@ -299,6 +331,8 @@ class CrowdNavTask(base.Task):
         control_timestep: float = CONTROL_TIMESTEP,
         scene_params: scenes.SceneParams = scenes.SceneParams(),
         orca_precision: str = "float64",
+        obstacles=None,
+        max_obstacles: int | None = None,
         random=None,
     ):
         """Initialises the task; every argument is checked and a bad one raises ValueError.
@@ -319,6 +353,12 @@ class CrowdNavTask(base.Task):
             scene_params: scene generator geometry and agent attributes.
             orca_precision: the humans' ORCA arithmetic: ``"float64"``, or ``"float32"`` for
                 RVO2's (and so CrowdNav's) exact results.
+            obstacles: static pillars ``[(x, y, radius), ...]`` in every scene (sets
+                ``scene_params.obstacles``): everyone avoids them (ORCA with all the
+                responsibility), touching one is a collision, and drawn humans start and end
+                clear of them. None: ``scene_params.obstacles`` (none by default).
+            max_obstacles: pillars in the model (observations are padded to it); default the
+                number of `obstacles`.
             random: seed or RandomState of the task (train-phase stream).
         """
         if scene_rule not in scenes.SCENE_RULES:
@@ -354,6 +394,21 @@ class CrowdNavTask(base.Task):
             raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
         if not (np.isfinite(control_timestep) and control_timestep > 0):
             raise ValueError(f"control_timestep must be positive, got {control_timestep!r}")
+        if obstacles is not None:
+            scene_params = dataclasses.replace(
+                scene_params, obstacles=tuple(map(tuple, scenes.as_obstacles(obstacles).tolist())))
+        fixed_obstacles = scenes.as_obstacles(scene_params.obstacles)
+        for name, point in (("start", scenes.ROBOT_START), ("goal", scenes.ROBOT_GOAL)):
+            gap = (np.hypot(*(fixed_obstacles[:, :2] - point).T) - fixed_obstacles[:, 2]
+                   - scene_params.robot_radius)
+            if (gap < 0).any():
+                raise ValueError(f"obstacle {fixed_obstacles[np.argmax(gap < 0)].tolist()} "
+                                 f"covers the robot's {name} {point}")
+        max_obstacles = len(fixed_obstacles) if max_obstacles is None else max_obstacles
+        if (not isinstance(max_obstacles, (int, np.integer)) or isinstance(max_obstacles, bool)
+                or max_obstacles < len(fixed_obstacles)):
+            raise ValueError(f"max_obstacles must be an int >= the {len(fixed_obstacles)} "
+                             f"obstacles, got {max_obstacles!r}")
         super().__init__(random=random)
         self.scene_rule = scene_rule
         self.human_num = None if human_num is None else int(human_num)
@@ -368,6 +423,7 @@ class CrowdNavTask(base.Task):
         self.control_timestep = float(control_timestep)
         self.scene_params = scene_params
         self.orca_precision = orca_precision
+        self.max_obstacles = int(max_obstacles)
         self._next_case = case
         self._fixed_scene: scenes.Scene | None = None
         self.case: int | None = None
@@ -391,6 +447,9 @@ class CrowdNavTask(base.Task):
             raise ValueError(
                 f"scene has {scene.human_num} humans, the task's model holds {self.max_humans}"
             )
+        if scene is not None and scene.obstacle_num > self.max_obstacles:
+            raise ValueError(f"scene has {scene.obstacle_num} obstacles, the task's model holds "
+                             f"{self.max_obstacles} (task argument max_obstacles)")
         self._fixed_scene = scene
 
     def _take_case(self) -> int:
@@ -408,6 +467,9 @@ class CrowdNavTask(base.Task):
             raise ValueError(
                 f"physics has {physics.num_humans()} humans, the task needs {self.max_humans}"
             )
+        if physics.num_obstacles() != self.max_obstacles:
+            raise ValueError(f"physics has {physics.num_obstacles()} obstacles, the task needs "
+                             f"{self.max_obstacles}")
         if self._fixed_scene is not None:
             self.case = None
             self.scene = self._fixed_scene
@@ -435,13 +497,20 @@ class CrowdNavTask(base.Task):
         self._robot_constants = np.array(
             [s.robot_radius, *s.robot_goal, s.robot_v_pref, self.robot_theta]
         )
+        m, m_max = s.obstacle_num, self.max_obstacles
+        self._obstacles = s.obstacles.copy()
+        self.obstacle_mask = np.arange(m_max) < m
+        parked_obstacles = np.concatenate(
+            [OBSTACLE_PARKING + np.stack([2.0 * np.arange(m_max), np.zeros(m_max)], axis=1),
+             np.full((m_max, 1), 0.3)], axis=1)
+        physics.set_obstacles(np.concatenate([self._obstacles, parked_obstacles[m:]]))
         physics.set_agent_radii(radii)
         physics.set_goal_markers(goals)
         physics.set_agent_states(positions, np.zeros_like(positions))
         physics.set_agent_velocity_commands(np.zeros_like(positions))
         self.crowd_policy = HumanCrowdPolicy(
             radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
-            self.control_timestep, self.orca_precision,
+            self.control_timestep, self.orca_precision, obstacles=self._obstacles,
         )
         self.human_arrival_times = np.full(h_max, np.nan)
         self.last_step = None
@@ -487,21 +556,25 @@ class CrowdNavTask(base.Task):
         path = physics.substep_positions()
         radii = self._radii
         d_min = path_min_surface_distance(path, radii, self.human_mask)
+        d_obstacle = path_min_obstacle_distance(path[:, 0], radii[0], self._obstacles)
+        # Hitting an obstacle is a collision (and no discomfort: that is about people).
+        d_event = d_min if d_obstacle >= 0.0 else min(d_min, d_obstacle)
         time = physics.time()
         reached = _arrivals(path[-1], self._goals, radii, self.human_mask,
                             self.human_arrival_times, time)
         p = self.reward_params
         goal, collision, discomfort_term = rewards.step_reward_terms(
-            self._reward_code, d_min, reached, self._speed_before, self.control_timestep,
+            self._reward_code, d_event, reached, self._speed_before, self.control_timestep,
             p.success_reward, p.collision_penalty, p.discomfort_dist, p.discomfort_penalty_factor,
         )
         discomfort = 0.0 <= d_min < p.discomfort_dist
-        event = EVENTS[_step_event(d_min, reached, time >= self.time_limit - 1e-9,
+        event = EVENTS[_step_event(d_event, reached, time >= self.time_limit - 1e-9,
                                    p.discomfort_dist)]
         self.last_step = StepInfo(
             event=event, reward=goal + collision + discomfort_term,
             reward_terms={"goal": goal, "collision": collision, "discomfort": discomfort_term},
             min_distance=d_min, discomfort=discomfort, human_commands=self._human_commands,
+            obstacle_distance=d_obstacle,
         )
         self._human_commands = self._apply_overrides(
             self.crowd_policy.velocities(path[-1], physics.agent_velocities()))
@@ -567,12 +640,18 @@ class CrowdNavTask(base.Task):
 
     def observation_spec(self, physics: Physics) -> collections.OrderedDict:
         h = self.max_humans
-        return collections.OrderedDict(
+        spec = collections.OrderedDict(
             robot=specs.Array((len(ROBOT_FIELDS),), np.float64, name="robot"),
             humans=specs.Array((h, len(HUMAN_FIELDS)), np.float64, name="humans"),
             human_mask=specs.Array((h,), np.bool_, name="human_mask"),
             time=specs.Array((1,), np.float64, name="time"),
         )
+        if self.max_obstacles:
+            m = self.max_obstacles
+            spec["obstacles"] = specs.Array((m, len(OBSTACLE_FIELDS)), np.float64,
+                                            name="obstacles")
+            spec["obstacle_mask"] = specs.Array((m,), np.bool_, name="obstacle_mask")
+        return spec
 
     def _states(self, positions, velocities, num_robot_rows: int = 1):
         """Robot full states (K, 9) and human observable states (H, 5) from (K + H, 2)
@@ -585,10 +664,16 @@ class CrowdNavTask(base.Task):
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
         robot, humans = self._states(physics.agent_positions(), physics.agent_velocities())
-        return collections.OrderedDict(
+        observation = collections.OrderedDict(
             robot=robot[0], humans=humans, human_mask=self.human_mask.copy(),
             time=np.array([physics.time()]),
         )
+        if self.max_obstacles:
+            obstacles = np.zeros((self.max_obstacles, len(OBSTACLE_FIELDS)))
+            obstacles[:len(self._obstacles)] = self._obstacles
+            observation["obstacles"] = obstacles
+            observation["obstacle_mask"] = self.obstacle_mask.copy()
+        return observation
 
     def get_reward(self, physics: Physics) -> float:
         return 0.0 if self.last_step is None else self.last_step.reward
@@ -634,6 +719,10 @@ class CrowdNavTask(base.Task):
         d_min = candidate_min_surface_distances(
             positions, robot_next, human_next, self._radii, self.human_mask
         )
+        if len(self._obstacles):
+            d_obstacle = candidate_min_obstacle_distances(positions[0], robot_next,
+                                                          self._radii[0], self._obstacles)
+            d_min = np.where(d_obstacle < 0.0, np.minimum(d_min, d_obstacle), d_min)
         to_goal = robot_next - self.robot_goal
         reached = np.sqrt(np.einsum("ki,ki->k", to_goal, to_goal)) < self._radii[0]
         velocity = physics.robot_velocity()

@@ -328,3 +328,130 @@ def test_a_steered_human_follows_its_velocity_and_the_trial_can_go_on():
         task.set_human_velocity(3, [0.0, 0.0])
     with pytest.raises(ValueError, match="finite"):
         task.set_human_velocity(0, [np.nan, 0.0])
+
+
+# -- static obstacles -------------------------------------------------------------------------
+
+
+def test_driving_into_a_pillar_is_a_collision():
+    env = _env("circle_crossing_pillars", human_num=0, dynamics="kinematic")
+    timestep = env.reset()
+    assert env.physics.num_obstacles() == 3
+    while not timestep.last():
+        timestep = env.step([0.0, 1.0])  # straight at the pillar of radius 0.4 at the origin
+    step = env.task.last_step
+    assert step.event == "collision" and step.obstacle_distance < 0
+    assert step.min_distance == np.inf  # no humans: not a human collision
+    assert timestep.discount == 0.0 and timestep.reward == pytest.approx(-0.25)
+    # Contact at 0.7 m from the centre: 3.3 m driven, during step 14.
+    assert env.physics.time() == pytest.approx(14 * DT)
+
+
+def test_lookahead_sees_the_pillar():
+    scene = scenes.Scene.make((0, -0.85), (0, 4), obstacles=[(0.0, 0.0, 0.4)])  # 0.15 m gap
+    env = _scripted(scene, dynamics="kinematic", max_obstacles=1)
+    env.reset()
+    pred = env.task.lookahead(env.physics, [[0.0, 1.0], [1.0, 0.0]])
+    assert EVENTS[pred.events[0]] == "collision" and pred.dones[0]
+    assert pred.min_distances[0] < 0 and pred.rewards[0] == pytest.approx(-0.25)
+    assert EVENTS[pred.events[1]] != "collision"
+    timestep = env.step([0.0, 1.0])
+    assert timestep.last() and env.task.last_step.event == "collision"
+
+
+@pytest.mark.parametrize("dynamics", ["dynamic", "kinematic"])
+def test_humans_walk_around_pillars_and_the_robot_sees_them(dynamics):
+    """Humans crossing through the centre pillar go around it, as does the ORCA robot."""
+    from scr_mj.policies import make_policy
+
+    env = _env("circle_crossing_pillars", phase="test", case=3, dynamics=dynamics)
+    obs = env.reset().observation
+    np.testing.assert_array_equal(obs["obstacles"], np.array(
+        [(0.0, 0.0, 0.4), (-1.6, 1.4, 0.3), (1.6, -1.4, 0.3)]))
+    assert obs["obstacle_mask"].all()
+    robot = make_policy("orca")
+    pillars = env.task.scene.obstacles
+    worst_human, worst_robot = np.inf, np.inf
+    timestep = env.reset()
+    while not timestep.last():
+        timestep = env.step(robot.act(timestep.observation, env))
+        humans = env.physics.human_positions()
+        gaps = (np.linalg.norm(humans[:, None] - pillars[None, :, :2], axis=2)
+                - pillars[None, :, 2] - env.physics.agent_radii()[1:, None])
+        worst_human = min(worst_human, gaps.min())
+        worst_robot = min(worst_robot, env.task.last_step.obstacle_distance)
+    assert worst_human > -0.005 and worst_robot > 0.25  # the robot's ORCA keeps 0.32 m
+
+
+def test_drawn_humans_start_and_end_clear_of_the_obstacles():
+    pillars = ((0.0, 0.0, 1.0), (3.0, 2.0, 0.8))
+    params = scenes.SceneParams(obstacles=pillars)
+    for rule in ("circle_crossing", "square_crossing", "mixed"):
+        for case in range(30):
+            scene = scenes.SCENE_RULES[rule](scenes.case_rng("test", case), None
+                                             if rule == "mixed" else 5, params)
+            for points in (scene.human_positions, scene.human_goals):
+                gap = (np.linalg.norm(points[:, None] - np.array(pillars)[None, :, :2], axis=2)
+                       - np.array(pillars)[:, 2] - scene.human_radii[:, None])
+                assert (gap >= params.discomfort_dist).all(), (rule, case)
+    # Without obstacles the draws are CrowdNav's (test case 0 above); with them, redrawn.
+    plain = scenes.circle_crossing(scenes.case_rng("test", 0), 5)
+    assert plain.obstacle_num == 0
+
+
+def test_pillar_slots_beyond_the_scene_are_parked_and_masked():
+    env = _env("circle_crossing_pillars", max_obstacles=5)
+    obs = env.reset().observation
+    assert obs["obstacles"].shape == (5, 3)
+    np.testing.assert_array_equal(obs["obstacle_mask"], [True, True, True, False, False])
+    np.testing.assert_array_equal(obs["obstacles"][3:], 0.0)
+    assert (np.abs(env.physics.obstacles()[3:, :2]) > 50).all()
+    assert "obstacles" not in _env().reset().observation  # tasks without obstacles
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"obstacles": [(0.0, -4.0, 0.5)]}, "covers the robot's start"),
+    ({"obstacles": [(0.0, 3.8, 0.5)]}, "covers the robot's goal"),
+    ({"obstacles": [(0.0, 0.0, -0.5)]}, "radius > 0"),
+    ({"obstacles": [(0.0, 0.0)]}, "triples"),
+    ({"obstacles": [(0.0, 0.0, 0.5)], "max_obstacles": 0}, "max_obstacles"),
+    ({"max_obstacles": -1}, "max_obstacles"),
+])
+def test_bad_obstacles_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        _env(**kwargs)
+
+
+def test_a_scene_with_more_obstacles_than_the_model_is_refused():
+    env = _env()
+    with pytest.raises(ValueError, match="max_obstacles"):
+        env.task.set_scene(scenes.Scene.make((0, -4), (0, 4), obstacles=[(2.0, 0.0, 0.3)]))
+
+
+def test_value_policies_see_pillars_as_standing_humans():
+    from scr_mj.policies import make_policy
+    from scr_mj.policies.value import _with_static_humans
+
+    env = _env("circle_crossing_pillars", phase="test", case=0, max_obstacles=4)
+    obs = env.reset().observation
+    humans, mask = _with_static_humans(obs["humans"], obs["human_mask"], obs)
+    assert humans.shape == (8, 5) and mask.tolist() == [True] * 8  # 5 humans + 3 pillars
+    np.testing.assert_array_equal(humans[5:], [[0, 0, 0, 0, 0.4], [-1.6, 1.4, 0, 0, 0.3],
+                                               [1.6, -1.4, 0, 0, 0.3]])
+    sarl = make_policy("sarl")
+    assert sarl.config()["obstacles_as_humans"] is True
+    sarl.act(obs, env)
+    assert len(sarl._attention[0]) == 5  # the overlay's weights stay the humans'
+    # Unseen, the choice is the network's over the humans alone.
+    seen = sarl.act(obs, env)
+    sarl.obstacles_as_humans = False
+    unseen = sarl.act(obs, env)
+    assert not np.array_equal(seen, unseen)
+
+
+def test_training_on_a_task_with_obstacles_is_refused(tmp_path):
+    from scr_mj.training.config import TrainConfig
+    from scr_mj.training.run import TrainingRun
+
+    with pytest.raises(ValueError, match="static obstacles"):
+        TrainingRun(TrainConfig(policy="sarl", task="circle_crossing_pillars"), tmp_path)

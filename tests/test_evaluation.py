@@ -183,10 +183,9 @@ def test_paper_tables_evaluate_what_is_shipped_and_resume(tmp_path, monkeypatch)
 def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     from scr_mj.evaluation import paper_tables as pt
     from scr_mj.policies import value
+    from scr_mj.policies.scr import ScrPolicy
     from scr_mj.policies.value import ValueConfig, ValuePolicy
     from scr_mj.training.config import TrainConfig
-
-    from scr_mj.policies.scr import ScrPolicy
 
     shipped = {name: tmp_path / "w" / name / "policy.pt" for name in ("sarl", "scr")}
     fake = lambda name: shipped.get(name, tmp_path / "none" / name)  # noqa: E731
@@ -242,3 +241,13 @@ def test_cli_evaluate_records_the_training_settings_of_the_weights(tmp_path):
     config = json.loads((tmp_path / "b.json").read_text())["config"]
     assert config["weights"].endswith("pretrained/sarl/policy.pt")
     assert config["training"]["policy"] == "sarl"
+
+
+def test_cli_evaluate_can_hide_the_obstacles_from_a_value_policy(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    args = ["evaluate", "--task", "circle_crossing_pillars", "--episodes", "1", "--workers",
+            "1", "--no-human-time", "--out", str(out), "--quiet", "--obstacles-unseen"]
+    assert main([*args, "--policy", "sarl"]) == 0
+    assert json.loads(out.read_text())["config"]["policy"]["obstacles_as_humans"] is False
+    assert main([*args, "--policy", "orca"]) == 2
+    assert "--obstacles-unseen applies to value policies" in capsys.readouterr().err

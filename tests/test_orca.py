@@ -703,10 +703,12 @@ def test_float32_fast_path_kernel():
     }
     for label, arrays in layouts.items():
         out[:] = np.nan
-        _orca_kernel(*(arrays[k] for k in names), _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)
+        _orca_kernel(*(arrays[k] for k in names), _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3,
+                     np.zeros((5, 0, 3)))
         assert np.array_equal(out, ref) and np.array_equal(lp3, lp3_ref), label
     # float64 arrays give the float64 computation.
-    _orca_kernel(*(a[k] for k in names), _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3)
+    _orca_kernel(*(a[k] for k in names), _NO_MASK, False, 0.1, 4.0, 5, 3.0, out, lp3,
+                 np.zeros((5, 0, 3)))
     assert np.array_equal(out, orca_velocities(**a, **kw))
 
     # Generated code of the float32 specialisations (fresh uncached copies: numba does not
@@ -717,11 +719,11 @@ def test_float32_fast_path_kernel():
     sigs = {
         _lp1: (v32, v32, v32, v32, i64, f32, f32, f32, b1),
         _lp2: (v32, v32, v32, v32, i64, f32, f32, f32, b1),
-        _lp3: (v32, v32, v32, v32, i64, i64, f32, f32, f32, v32, v32, v32, v32),
+        _lp3: (v32, v32, v32, v32, i64, i64, i64, f32, f32, f32, v32, v32, v32, v32),
         # as called by orca_velocities(precision="float32")
         _orca_kernel: (f32[:, :, ::1], f64[:, :, ::1], f64[:, ::1], f64[:, ::1], f64[:, :, ::1],
                        f64[:, ::1], b1[:, :, ::1], b1, f64, f64, i64, f64, f64[:, :, ::1],
-                       b1[:, ::1]),
+                       b1[:, ::1], f64[:, :, ::1]),
     }  # fmt: skip
     for fn, sig in sigs.items():
         fresh = numba.njit(sig, error_model="numpy")(fn.py_func)
@@ -785,6 +787,10 @@ def _bad_input_cases():
         ({"safety_space": 1e39, "precision": "float32"}, "safety_space"),
         ({"time_step": 1e-50, "precision": "float32"}, "time_step"),
         ({"time_horizon": 1e39, "precision": "float32"}, "time_horizon"),
+        ({"obstacles": np.zeros((2, 2))}, "obstacles"),
+        ({"obstacles": np.zeros((3, 2, 3))}, "obstacles"),
+        ({"obstacles": [[0.0, np.nan, 0.5]]}, "obstacles"),
+        ({"obstacles": [[0.0, 1.0, -0.5]]}, "obstacle radii"),
     ]
     return good, cases
 
@@ -807,3 +813,71 @@ def test_error_message_names_the_bad_value():
     with pytest.raises(ValueError, match=r"time_step must be > 0, got -1"):
         orca_velocities(np.zeros((1, 2)), np.zeros((1, 2)), [0.3], np.zeros((1, 2)), [1.0],
                         time_step=-1)  # fmt: skip
+
+
+# -- static disc obstacles -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_no_obstacle_and_out_of_reach_obstacles_change_nothing(precision):
+    rng = np.random.default_rng(11)
+    arrays = _random_batch(rng, (6,), 8)
+    kw = dict(time_step=0.25, precision=precision)
+    plain = orca_velocities(**arrays, **kw)
+    assert np.array_equal(orca_velocities(**arrays, **kw, obstacles=np.zeros((0, 3))), plain)
+    # Beyond time_horizon * max_speed + the radii (here > 5 * 1.5 + 1.3 m away): no line.
+    far = np.array([[40.0, 0.0, 1.0], [0.0, -30.0, 0.5]])
+    assert np.array_equal(orca_velocities(**arrays, **kw, obstacles=far), plain)
+
+
+def test_an_agent_takes_all_the_responsibility_for_a_disc():
+    """The new velocity, held for the time horizon, keeps the agent out of the disc (when
+    that is possible within its max speed): the ORCA line with u, not u / 2."""
+    rng = np.random.default_rng(12)
+    horizon, checked = 2.0, 0
+    for _ in range(300):
+        centre = rng.uniform(-3.0, 3.0, 2)
+        r_obs = rng.uniform(0.1, 1.0)
+        if np.linalg.norm(centre) < r_obs + 0.3 + 0.3:
+            continue  # overlapping or nearly: the colliding branch
+        velocity = rng.normal(0.0, 0.8, (1, 2))
+        new = orca_velocities(np.zeros((1, 2)), velocity, [0.3], velocity, [2.0],
+                              time_step=0.25, time_horizon=horizon,
+                              obstacles=[[*centre, r_obs]])[0]
+        t = np.linspace(0.0, horizon, 401)[:, None]
+        clearance = np.linalg.norm(new * t - centre, axis=1).min() - r_obs - 0.3
+        assert clearance > -1e-6, (centre, r_obs, velocity, new)
+        checked += 1
+    assert checked > 150
+    # Half the responsibility (another agent at rest in its place) does not keep it out.
+    velocity = np.array([[0.0, 1.0]])
+    half = orca_velocities(np.array([[0.0, 0.0], [0.0, 1.5]]), np.array([[0.0, 1.0], [0, 0]]),
+                           [0.3, 0.5], np.array([[0.0, 1.0], [0, 0]]), [2.0, 0.0],
+                           time_step=0.25, time_horizon=horizon)[0]
+    full = orca_velocities(np.zeros((1, 2)), velocity, [0.3], velocity, [2.0], time_step=0.25,
+                           time_horizon=horizon, obstacles=[[0.0, 1.5, 0.5]])[0]
+    t = np.linspace(0.0, horizon, 401)[:, None]
+    gap = lambda v: np.linalg.norm(v * t - [0.0, 1.5], axis=1).min() - 0.8  # noqa: E731
+    assert gap(half) < -0.05 < -1e-6 < gap(full)
+
+
+def test_agents_walk_around_a_pillar_to_their_goals():
+    """Four agents crossing through a pillar at the origin reach their goals without ever
+    entering it (or each other)."""
+    starts = np.array([[-3.0, 0.1], [3.0, -0.1], [0.1, 3.0], [-0.1, -3.0]])
+    goals = -starts
+    pillar = np.array([[0.0, 0.0, 0.5]])
+    p, v = starts.copy(), np.zeros_like(starts)
+    radii, vmax = np.full(4, 0.3), np.ones(4)
+    worst_pillar, worst_pair = np.inf, np.inf
+    for _ in range(120):
+        to_goal = goals - p
+        dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
+        pref = to_goal / np.maximum(dist, 1.0)
+        v = orca_velocities(p, v, radii, pref, vmax, time_step=0.25, obstacles=pillar)
+        p = p + 0.25 * v
+        worst_pillar = min(worst_pillar, (np.linalg.norm(p, axis=1) - 0.8).min())
+        pair = np.linalg.norm(p[:, None] - p[None], axis=2) + np.eye(4) * 9
+        worst_pair = min(worst_pair, (pair - 0.6).min())
+    assert np.linalg.norm(p - goals, axis=1).max() < 0.05
+    assert worst_pillar > -1e-6 and worst_pair > -1e-6

@@ -107,7 +107,8 @@ def test_flat_sgd_gives_torchs_numbers_and_state(net_class, tmp_path):
     for net, opt in ((a, torch_sgd), (b, flat_sgd), (c, to_torch), (d, to_flat)):
         steps(net, opt, 2)
     for other in (b, c, d):
-        assert all(torch.equal(p, q) for p, q in zip(a.parameters(), other.parameters()))
+        assert all(torch.equal(p, q)
+                   for p, q in zip(a.parameters(), other.parameters(), strict=True))
     # A new optimiser on the same parameters (the next phase) keeps the flat tensor.
     assert FlatSGD(b.parameters(), lr=1e-3)._flat.data_ptr() == flat.data_ptr()
 

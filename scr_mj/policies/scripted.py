@@ -25,6 +25,7 @@ class OrcaRobot(Policy):
     velocity. CrowdNav adds every agent of the robot's RVO2 simulation with radius
     ``r + 0.01 + safety_space``, so each robot-human pair keeps ``2 * (0.01 + safety_space)``
     on top of the two radii; ORCA parameters 10 m, 10 neighbours, 5 s horizon, 0.25 s step.
+    Static obstacles in the observation are avoided the same way (inflated alike).
 
     Args:
         safety_space: extra clearance per agent (m); 0.15 in the paper's ORCA row.
@@ -54,10 +55,14 @@ class OrcaRobot(Policy):
         pref[0] = _goal_velocity(robot, 1.0)
         max_speeds = np.ones(len(positions))
         max_speeds[0] = robot[7]
+        obstacles = None
+        if "obstacles" in observation:  # static pillars, inflated like the agents
+            obstacles = observation["obstacles"][observation["obstacle_mask"]].copy()
+            obstacles[:, 2] += humans.ORCA_RADIUS_MARGIN + self.safety_space
         new = orca_velocities(
             positions, velocities, radii, pref, max_speeds, time_step=env.control_timestep(),
             neighbor_dist=humans.NEIGHBOR_DIST, max_neighbors=humans.MAX_NEIGHBORS,
-            time_horizon=humans.TIME_HORIZON, precision=self.precision,
+            time_horizon=humans.TIME_HORIZON, precision=self.precision, obstacles=obstacles,
         )
         return new[0]
 

@@ -28,6 +28,16 @@ PRETRAINED_DIR = Path(__file__).resolve().parent.parent / "pretrained"
 _PLACEHOLDER_HUMAN = np.array([0.0, -10.0, 0.0, 0.0, 0.3])
 
 
+def _with_static_humans(humans, mask, observation):
+    """Human rows (H + M, 5) and mask with the observation's obstacles appended as humans at
+    rest (px, py, 0, 0, radius)."""
+    static = observation["obstacles"][observation["obstacle_mask"]]
+    rows = np.zeros((len(static), humans.shape[-1]))
+    rows[:, [0, 1, 4]] = static
+    return (np.concatenate([humans, rows]),
+            np.concatenate([mask, np.ones(len(static), dtype=bool)]))
+
+
 @dataclasses.dataclass(frozen=True)
 class ValueConfig:
     """What a value policy is, beyond its weights.
@@ -82,6 +92,10 @@ class ValuePolicy(Policy):
     """
 
     learned = True
+    #: On tasks with static obstacles, the networks (which know only humans) see each obstacle
+    #: as a human standing still with the obstacle's radius; False: they do not see them
+    #: (the look-ahead still penalises a step into one).
+    obstacles_as_humans = True
 
     def __init__(self, name: str, config: ValueConfig, net: torch.nn.Module | None = None,
                  seed: int = 0):
@@ -144,13 +158,16 @@ class ValuePolicy(Policy):
         if self.exploring and self.rng.random() < self.epsilon:
             return candidates[self.rng.integers(len(candidates))].copy()
         pred = env.task.lookahead(env.physics, candidates)
-        values = self.value(pred.robot_states, pred.human_states, pred.human_mask)
+        humans, mask = pred.human_states, pred.human_mask
+        if self.obstacles_as_humans and "obstacles" in observation:
+            humans, mask = _with_static_humans(humans, mask, observation)
+        values = self.value(pred.robot_states, humans, mask)
         q = pred.rewards + self.step_discount(env.control_timestep(), float(robot[7])) * values
         best = int(np.argmax(q))
         weights = getattr(self.net, "last_weights", None)
         # SARL's attention over the humans in the chosen candidate's next state (overlays).
-        self._attention = None if weights is None else (weights[best].numpy(),
-                                                        pred.human_mask)
+        self._attention = None if weights is None else (
+            weights[best].numpy()[:len(pred.human_mask)], pred.human_mask)
         return candidates[best].copy()
 
     #: Overlays `overlay` can draw (``scr-mj render --overlay``).
@@ -166,7 +183,8 @@ class ValuePolicy(Policy):
         return rendering.overlays_from_values(attention[0], attention[1], fmt="{:.2f}")
 
     def config(self) -> dict:
-        return {"name": self.name, **dataclasses.asdict(self.value_config)}
+        return {"name": self.name, **dataclasses.asdict(self.value_config),
+                "obstacles_as_humans": self.obstacles_as_humans}
 
     # -- files ------------------------------------------------------------------------------
     def checkpoint(self) -> dict:

@@ -114,6 +114,9 @@ class TrainingRun:
         else:
             self.policy = ValuePolicy(c.policy, value_config, seed=c.seed + 1)
         self.env = load(c.task, task_kwargs={**c.task_kwargs(), "phase": "train", "case": 0})
+        if self.env.task.max_obstacles:
+            raise ValueError(f"task {c.task!r} has static obstacles: training on them is not "
+                             f"supported (the replay memory holds humans only)")
         self.max_humans = self.env.task.max_humans
         self.memory = ReplayMemory(c.capacity, self.max_humans, self.policy.features_np)
         self.sample_rng = np.random.default_rng(c.seed + 2)
