@@ -556,7 +556,8 @@ class CrowdNavTask(base.Task):
         path = physics.substep_positions()
         radii = self._radii
         d_min = path_min_surface_distance(path, radii, self.human_mask)
-        d_obstacle = path_min_obstacle_distance(path[:, 0], radii[0], self._obstacles)
+        d_obstacle = (path_min_obstacle_distance(path[:, 0], radii[0], self._obstacles)
+                      if len(self._obstacles) else np.inf)
         # Hitting an obstacle is a collision (and no discomfort: that is about people).
         d_event = d_min if d_obstacle >= 0.0 else min(d_min, d_obstacle)
         time = physics.time()
