@@ -137,8 +137,9 @@ def build_arena_xml(
         robot_body: physical parameters of the robot.
         human_body: physical parameters of every human (per-episode radii are set on the
             compiled model by the task).
-        num_obstacles: static pillars (``obstacle_0``, ...): vertical capsules fixed to the
-            world that agents collide with; the task places and sizes them per episode.
+        num_obstacles: static pillars (bodies ``obstacle_0``, ... without joints, each with
+            a vertical capsule ``obstacle_geom_0``, ...) that agents collide with; the task
+            places and sizes them per episode.
 
     Raises:
         ValueError: on an unknown dynamics mode or a negative crowd size or obstacle count.
@@ -166,10 +167,13 @@ def build_arena_xml(
             dynamics,
         )
     for k in range(num_obstacles):
+        # One static body per pillar: moving a body is safe, whereas the world body's collision
+        # tree (midphase) would keep static geoms where they were compiled.
         half = OBSTACLE_HEIGHT / 2
+        pillar = etree.SubElement(worldbody, "body", name=f"obstacle_{k}", pos=_fmt(0, 0, half))
         etree.SubElement(
-            worldbody, "geom", name=f"obstacle_{k}", type="capsule",
-            size=_fmt(0.3, half - 0.3), pos=_fmt(0, 0, half), rgba=_fmt(*OBSTACLE_COLOR),
+            pillar, "geom", name=f"obstacle_geom_{k}", type="capsule",
+            size=_fmt(0.3, half - 0.3), rgba=_fmt(*OBSTACLE_COLOR),
             contype="1", conaffinity="1", condim="1", friction="0 0 0",
         )
     return etree.tostring(root, pretty_print=True).decode()
@@ -180,7 +184,8 @@ def agent_elements(model) -> dict:
 
     Returns a dict of lists, robot first: ``names`` (``robot``, ``human_0``, ...), ``qpos`` and
     ``qvel`` (addresses of the x then y joint of each agent), ``ctrl`` (their actuators),
-    ``geoms`` and ``sites`` (goal markers); and ``obstacles``, the static pillars' geoms.
+    ``geoms`` and ``sites`` (goal markers); and ``obstacle_bodies`` and ``obstacle_geoms``,
+    the static pillars'.
 
     Raises:
         ValueError: if the model lacks an element an arena has.
@@ -207,8 +212,10 @@ def agent_elements(model) -> dict:
             out["ctrl"].append(find(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
         out["geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
         out["sites"].append(find(mujoco.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
-    out["obstacles"] = []
-    while (geom := mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM,
-                                     f"obstacle_{len(out['obstacles'])}")) >= 0:
-        out["obstacles"].append(geom)
+    out["obstacle_bodies"], out["obstacle_geoms"] = [], []
+    while (body := mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                     f"obstacle_{len(out['obstacle_bodies'])}")) >= 0:
+        k = len(out["obstacle_bodies"])
+        out["obstacle_bodies"].append(body)
+        out["obstacle_geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_geom_{k}"))
     return out

@@ -238,8 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--no-human-time", action="store_true",
                           help="skip running the humans on after successes")
     evaluate.add_argument("--obstacles-unseen", action="store_true",
-                          help="value policies: do not show static obstacles to the network "
-                          "as standing humans (the default on tasks with obstacles)")
+                          help="value policies on tasks with static obstacles: hide them "
+                          "from the network (by default it sees each as a standing human)")
     evaluate.add_argument("--quiet", action="store_true", help="no progress bar")
     evaluate.set_defaults(func=cmd_evaluate)
 

@@ -717,8 +717,11 @@ def _prepare_obstacles(obstacles, batch_shape, nb, limit) -> np.ndarray:
     else:
         raise ValueError(f"obstacles must have shape (M, 3) or {batch_shape + ('M', 3)} "
                          f"(x, y, radius), got {obs.shape}")
-    if not np.all(np.isfinite(obs)) or np.any(np.abs(obs) >= limit):
-        raise ValueError("obstacles must be finite")
+    bad = ~np.isfinite(obs) | (np.abs(obs) >= limit)
+    if bad.any():
+        raise ValueError(f"obstacles must be finite{' float32' if limit < math.inf else ''} "
+                         f"values, got {obs[np.nonzero(bad)][0]!r} at index "
+                         f"{tuple(int(i) for i in np.argwhere(bad)[0])}")
     if np.any(obs[..., 2] < 0):
         raise ValueError(f"obstacle radii must be >= 0, got {obs[..., 2].min()!r}")
     return np.ascontiguousarray(obs)

@@ -104,13 +104,36 @@ def as_obstacles(obstacles) -> np.ndarray:
         ValueError: if they are not finite triples with positive radii.
     """
     try:
-        array = np.array(obstacles, dtype=float).reshape(-1, 3)
+        array = np.array(obstacles, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"obstacles must be (x, y, radius) triples, got {obstacles!r}") from None
+        array = None
+    if array is not None and array.size == 0:
+        array = array.reshape(0, 3)
+    if array is None or array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(f"obstacles must be a sequence of (x, y, radius) triples, got "
+                         f"{obstacles!r}")
     if not np.isfinite(array).all() or (array[:, 2] <= 0).any():
         raise ValueError(f"obstacles must be finite (x, y, radius) with radius > 0, got "
                          f"{array.tolist()!r}")
     return array
+
+
+def check_obstacles_clear(scene: Scene) -> None:
+    """Raises ValueError naming the first obstacle that overlaps the robot's or a human's start
+    or goal in `scene`."""
+    obstacles = scene.obstacles
+    if not len(obstacles):
+        return
+    discs = [("the robot's start", scene.robot_position, scene.robot_radius),
+             ("the robot's goal", scene.robot_goal, scene.robot_radius)]
+    for i in range(scene.human_num):
+        discs += [(f"human {i}'s start", scene.human_positions[i], scene.human_radii[i]),
+                  (f"human {i}'s goal", scene.human_goals[i], scene.human_radii[i])]
+    for what, point, radius in discs:
+        gap = np.hypot(*(obstacles[:, :2] - point).T) - obstacles[:, 2] - radius
+        if (gap < 0).any():
+            raise ValueError(f"obstacle {obstacles[np.argmax(gap < 0)].tolist()} covers {what} "
+                             f"{np.round(point, 6).tolist()}")
 
 
 class _Builder:
@@ -202,7 +225,7 @@ class _Builder:
     def scene(self) -> Scene:
         p = self.params
         humans = np.array(self.agents[1:], dtype=float).reshape(-1, 5)
-        return Scene(
+        scene = Scene(
             robot_position=np.array(ROBOT_START, dtype=float),
             robot_goal=np.array(ROBOT_GOAL, dtype=float),
             robot_radius=p.robot_radius,
@@ -213,6 +236,10 @@ class _Builder:
             human_v_prefs=np.array(self.v_prefs, dtype=float),
             obstacles=self.obstacles.copy(),
         )
+        # Drawn humans keep clear of the obstacles; fixed ones (the `static` rule's standing
+        # human, the user study's crosser) and the robot may not be.
+        check_obstacles_clear(scene)
+        return scene
 
 
 def circle_crossing(rng, human_num: int, params: SceneParams = SceneParams()) -> Scene:

@@ -40,8 +40,8 @@ from .crowd_nav import (
 SUITE = containers.TaggedTasks()
 
 #: The pillars of `circle_crossing_pillars` (x, y, radius in m): one on the robot's straight
-#: path at the centre, where the crossing humans meet, and two beside it; all inside the
-#: start circle, so every CrowdNav circle-crossing draw stays clear of them.
+#: path at the centre, where the crossing humans meet, and two beside it; all well inside the
+#: start circle (humans are redrawn where they would start or end too close to one).
 PILLARS = ((0.0, 0.0, 0.4), (-1.6, 1.4, 0.3), (1.6, -1.4, 0.3))
 
 __all__ = [

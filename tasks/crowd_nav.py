@@ -151,7 +151,8 @@ class Physics(mujoco.Physics):
         return dict(
             names=e["names"], num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
             qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]), geoms=np.array(e["geoms"]),
-            sites=np.array(e["sites"]), obstacles=np.array(e["obstacles"], dtype=int),
+            sites=np.array(e["sites"]), obstacle_bodies=np.array(e["obstacle_bodies"], int),
+            obstacle_geoms=np.array(e["obstacle_geoms"], int),
         )
 
     # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
@@ -202,21 +203,27 @@ class Physics(mujoco.Physics):
     # -- static obstacles (pillars) -----------------------------------------------------------
     def num_obstacles(self) -> int:
         """Number of obstacle pillars in the model (the task's maximum)."""
-        return len(self._layout()["obstacles"])
+        return len(self._layout()["obstacle_bodies"])
 
     def obstacles(self) -> np.ndarray:
         """(M, 3) the pillars' (x, y, radius), parked ones included."""
-        geoms = self._layout()["obstacles"]
-        return np.concatenate([self.model.ptr.geom_pos[geoms, :2],
-                               self.model.ptr.geom_size[geoms, :1]], axis=1)
+        layout = self._layout()
+        return np.concatenate([self.model.ptr.body_pos[layout["obstacle_bodies"], :2],
+                               self.model.ptr.geom_size[layout["obstacle_geoms"], :1]], axis=1)
 
     def set_obstacles(self, obstacles) -> None:
-        """Places and sizes the pillars: (M, 3) rows (x, y, radius), one per pillar."""
-        geoms = self._layout()["obstacles"]
+        """Places and sizes the pillars: (M, 3) rows (x, y, radius), one per pillar (their
+        bodies move at the next forward pass, as a reset makes)."""
+        layout = self._layout()
+        bodies, geoms = layout["obstacle_bodies"], layout["obstacle_geoms"]
         obstacles = np.asarray(obstacles, dtype=float).reshape(len(geoms), 3)
-        self.model.geom_pos[geoms, :2] = obstacles[:, :2]
-        self.model.geom_size[geoms, 0] = obstacles[:, 2]
-        self.model.geom_rbound[geoms] = obstacles[:, 2] + self.model.geom_size[geoms, 1]
+        model = self.model.ptr
+        model.body_pos[bodies, :2] = obstacles[:, :2]
+        model.geom_size[geoms, 0] = obstacles[:, 2]
+        # Bounding sphere and box of a vertical capsule (the cap's tip).
+        model.geom_rbound[geoms] = obstacles[:, 2] + model.geom_size[geoms, 1]
+        model.geom_aabb[geoms, 3:5] = obstacles[:, 2:3]
+        model.geom_aabb[geoms, 5] = obstacles[:, 2] + model.geom_size[geoms, 1]
 
     # -- named accessors ---------------------------------------------------------------------
     def robot_position(self) -> np.ndarray:
@@ -395,15 +402,15 @@ class CrowdNavTask(base.Task):
         if not (np.isfinite(control_timestep) and control_timestep > 0):
             raise ValueError(f"control_timestep must be positive, got {control_timestep!r}")
         if obstacles is not None:
-            scene_params = dataclasses.replace(
-                scene_params, obstacles=tuple(map(tuple, scenes.as_obstacles(obstacles).tolist())))
+            given = tuple(map(tuple, scenes.as_obstacles(obstacles).tolist()))
+            if scene_params.obstacles and tuple(map(tuple, scene_params.obstacles)) != given:
+                raise ValueError(f"obstacles={list(given)} and scene_params.obstacles="
+                                 f"{list(scene_params.obstacles)} differ: give one of them")
+            scene_params = dataclasses.replace(scene_params, obstacles=given)
         fixed_obstacles = scenes.as_obstacles(scene_params.obstacles)
-        for name, point in (("start", scenes.ROBOT_START), ("goal", scenes.ROBOT_GOAL)):
-            gap = (np.hypot(*(fixed_obstacles[:, :2] - point).T) - fixed_obstacles[:, 2]
-                   - scene_params.robot_radius)
-            if (gap < 0).any():
-                raise ValueError(f"obstacle {fixed_obstacles[np.argmax(gap < 0)].tolist()} "
-                                 f"covers the robot's {name} {point}")
+        scenes.check_obstacles_clear(scenes.Scene.make(
+            scenes.ROBOT_START, scenes.ROBOT_GOAL, robot_radius=scene_params.robot_radius,
+            obstacles=fixed_obstacles))
         max_obstacles = len(fixed_obstacles) if max_obstacles is None else max_obstacles
         if (not isinstance(max_obstacles, (int, np.integer)) or isinstance(max_obstacles, bool)
                 or max_obstacles < len(fixed_obstacles)):
@@ -438,11 +445,16 @@ class CrowdNavTask(base.Task):
 
     def set_scene(self, scene: scenes.Scene | None) -> None:
         """Makes every following reset start from `scene` (e.g. a scripted situation) instead
-        of drawing a case; ``None`` goes back to drawing cases.
+        of drawing a case; ``None`` goes back to drawing cases. A scene without obstacles on a
+        task with obstacles gets the task's.
 
         Raises:
-            ValueError: if the scene has more humans than the model (`max_humans`).
+            ValueError: if the scene has more humans or obstacles than the model
+                (`max_humans`, `max_obstacles`), or an obstacle covers a start or a goal.
         """
+        if scene is not None and not scene.obstacle_num and self.scene_params.obstacles:
+            scene = dataclasses.replace(
+                scene, obstacles=scenes.as_obstacles(self.scene_params.obstacles))
         if scene is not None and scene.human_num > self.max_humans:
             raise ValueError(
                 f"scene has {scene.human_num} humans, the task's model holds {self.max_humans}"
@@ -450,6 +462,8 @@ class CrowdNavTask(base.Task):
         if scene is not None and scene.obstacle_num > self.max_obstacles:
             raise ValueError(f"scene has {scene.obstacle_num} obstacles, the task's model holds "
                              f"{self.max_obstacles} (task argument max_obstacles)")
+        if scene is not None:
+            scenes.check_obstacles_clear(scene)
         self._fixed_scene = scene
 
     def _take_case(self) -> int:

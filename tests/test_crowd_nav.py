@@ -414,6 +414,9 @@ def test_pillar_slots_beyond_the_scene_are_parked_and_masked():
     ({"obstacles": [(0.0, 3.8, 0.5)]}, "covers the robot's goal"),
     ({"obstacles": [(0.0, 0.0, -0.5)]}, "radius > 0"),
     ({"obstacles": [(0.0, 0.0)]}, "triples"),
+    ({"obstacles": [(1.0, 2.0), (3.0, 4.0), (5.0, 6.0)]}, "triples"),
+    ({"obstacles": [(2.0, 0.0, 0.3)], "scene_params": scenes.SceneParams(
+        obstacles=((-2.0, 0.0, 0.3),))}, "differ"),
     ({"obstacles": [(0.0, 0.0, 0.5)], "max_obstacles": 0}, "max_obstacles"),
     ({"max_obstacles": -1}, "max_obstacles"),
 ])
@@ -455,3 +458,30 @@ def test_training_on_a_task_with_obstacles_is_refused(tmp_path):
 
     with pytest.raises(ValueError, match="static obstacles"):
         TrainingRun(TrainConfig(policy="sarl", task="circle_crossing_pillars"), tmp_path)
+
+
+def test_dynamic_physics_stops_the_robot_at_every_pillar():
+    """Each pillar is its own body, so the contacts are where the task placed it (a static
+    geom of the world body would keep its compiled place in the collision tree)."""
+    env = _env("circle_crossing_pillars", human_num=0, dynamics="dynamic")
+    for x, y, r in env.task.scene_params.obstacles:
+        env.task.set_scene(scenes.Scene.make((x, y - 2.0), (x, y + 3.0)))
+        env.reset()
+        deepest = np.inf
+        for _ in range(20):  # straight at it, on past the collision (no termination)
+            env.task.advance(env.physics, [0.0, 1.0])
+            p = env.physics.robot_position()
+            deepest = min(deepest, np.hypot(p[0] - x, p[1] - y) - r - 0.3)
+        assert -0.02 < deepest < 0.0 and p[1] < y, (x, y, deepest)
+
+
+def test_scenes_whose_fixed_agents_stand_in_an_obstacle_are_refused():
+    env = _env("static", obstacles=[(0.0, 0.0, 0.4)])
+    with pytest.raises(ValueError, match=r"covers human 4's start"):
+        env.reset()
+    env = _env("circle_crossing_pillars")
+    with pytest.raises(ValueError, match="covers the robot's start"):
+        env.task.set_scene(scenes.Scene.make((0.0, -0.5), (0.0, 4.0)))
+    # A scripted scene without obstacles on this task keeps the task's pillars.
+    env.task.set_scene(scenes.Scene.make((2.0, -4.0), (2.0, 4.0)))
+    assert env.reset().observation["obstacle_mask"].all()

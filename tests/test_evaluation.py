@@ -251,3 +251,16 @@ def test_cli_evaluate_can_hide_the_obstacles_from_a_value_policy(tmp_path, capsy
     assert json.loads(out.read_text())["config"]["policy"]["obstacles_as_humans"] is False
     assert main([*args, "--policy", "orca"]) == 2
     assert "--obstacles-unseen applies to value policies" in capsys.readouterr().err
+
+
+def test_results_count_the_collisions_with_obstacles():
+    env = load("circle_crossing_pillars", task_kwargs={"phase": "test", "human_num": 0})
+    hit = run_episode(env, make_policy("linear"), case=0, human_time=False)  # into the pillar
+    around = run_episode(env, make_policy("orca"), case=1, human_time=False)
+    assert metrics.hit_obstacle(hit) and not metrics.hit_obstacle(around)
+    result = report.build_result([hit, around], {"policy": "test"})
+    assert result["obstacle_collisions"] == 1 and result["collision_rate"]["mean"] == 0.5
+    assert result["per_episode"][0]["obstacle_clearance"] < 0
+    assert result["per_episode"][1]["obstacle_clearance"] > 0.3  # ORCA's 0.32 m
+    plain = run_episode(load("circle_crossing"), make_policy("orca"), case=0, human_time=False)
+    assert report.build_result([plain], {})["per_episode"][0]["obstacle_clearance"] is None

@@ -55,6 +55,19 @@ def travel_distance(record: EpisodeRecord) -> float:
     return float(np.sum(np.linalg.norm(np.diff(record.robot_positions, axis=0), axis=1)))
 
 
+def hit_obstacle(record: EpisodeRecord, time_window: float | None = None) -> bool:
+    """Whether the episode ended in a collision with a static obstacle (not a human)."""
+    d = record.obstacle_distances
+    return (outcome(record, time_window) == "collision" and d is not None and len(d) > 0
+            and bool(d[-1] < 0.0))
+
+
+def obstacle_clearance(record: EpisodeRecord) -> float:
+    """The episode's minimum surface distance robot-obstacle (m; inf without obstacles)."""
+    d = record.obstacle_distances
+    return float(np.min(d)) if d is not None and len(d) else math.inf
+
+
 def separation_distance(record: EpisodeRecord) -> float:
     """The episode's minimum surface distance robot-human (m; inf without humans)."""
     return float(np.min(record.min_distances)) if record.num_steps else math.inf
@@ -193,8 +206,9 @@ def summarize(records: list[EpisodeRecord], time_window: float | None = None,
               gamma: float = GAMMA, n_boot: int = 2000, seed: int = 0) -> dict:
     """All `FIGURES` over `records`, each as ``{"mean": value, "ci95": [lo, hi]}``.
 
-    Also returns ``humans_unfinished`` (humans that never arrived, over successes) and
-    ``successes``. NaN (no successes, say) stands for "not defined".
+    Also returns ``humans_unfinished`` (humans that never arrived, over successes),
+    ``successes`` and ``obstacle_collisions`` (collisions with a static obstacle, counted in
+    the collision rate). NaN (no successes, say) stands for "not defined".
 
     Raises:
         ValueError: on an empty list.
@@ -235,6 +249,7 @@ def summarize(records: list[EpisodeRecord], time_window: float | None = None,
         out[name] = {"mean": mean, "ci95": list(ci)}
     out = {name: out[name] for name in FIGURES}
     out["successes"] = int(success.sum())
+    out["obstacle_collisions"] = int(sum(hit_obstacle(r, time_window) for r in records))
     out["humans_unfinished"] = int(sum(humans_unfinished(r) for r, s in
                                        zip(records, success, strict=True)
                                        if s and r.human_time_continued))

@@ -31,6 +31,8 @@ class EpisodeRecord:
             counted from the episode start, including the continuation after a success (NaN:
             never, within the cap).
         human_time_continued: whether the humans were run on after the robot's success.
+        obstacle_distances: (T,) minimum surface distance robot-obstacle over each step (m;
+            inf without obstacles); None in records from before obstacles existed.
     """
 
     case: int | None
@@ -47,6 +49,7 @@ class EpisodeRecord:
     outcome: str
     human_arrival_times: np.ndarray
     human_time_continued: bool = False
+    obstacle_distances: np.ndarray | None = None
 
     @property
     def robot_positions(self) -> np.ndarray:
@@ -97,6 +100,7 @@ class EpisodeRecorder:
         self._robot = [first_observation["robot"].copy()]
         self._humans = [first_observation["humans"][mask].copy()]
         self._actions, self._min_distances, self._rewards, self._events = [], [], [], []
+        self._obstacle_distances = []
 
     def add(self, action, timestep, step_info) -> None:
         """Adds one control step: the (clipped) action, the new timestep and the task's info."""
@@ -105,6 +109,7 @@ class EpisodeRecorder:
         self._humans.append(obs["humans"][self._mask].copy())
         self._actions.append(np.asarray(action, dtype=float))
         self._min_distances.append(step_info.min_distance)
+        self._obstacle_distances.append(step_info.obstacle_distance)
         self._rewards.append(timestep.reward)
         self._events.append(step_info.event)
 
@@ -121,4 +126,5 @@ class EpisodeRecorder:
             rewards=np.array(self._rewards, dtype=float), events=list(self._events),
             outcome=outcome, human_arrival_times=np.asarray(human_arrival_times, float),
             human_time_continued=continued,
+            obstacle_distances=np.array(self._obstacle_distances, dtype=float),
         )

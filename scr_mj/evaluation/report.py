@@ -66,6 +66,7 @@ def per_episode_rows(records: list[EpisodeRecord], time_window=None) -> list[dic
             "nav_time": r.nav_time,
             "return": metrics.discounted_return(r),
             "separation_distance": metrics.separation_distance(r),
+            "obstacle_clearance": metrics.obstacle_clearance(r),
             "travel_distance": metrics.travel_distance(r),
             "human_time": metrics.human_time(r),
             "jerk": metrics.mean_abs_jerk(r),
@@ -83,6 +84,7 @@ def build_result(records: list[EpisodeRecord], config: dict, time_window=None) -
     result.update(
         episodes=len(records),
         successes=summary["successes"],
+        obstacle_collisions=summary["obstacle_collisions"],
         humans_unfinished=summary["humans_unfinished"],
         per_episode=per_episode_rows(records, time_window),
         config={
