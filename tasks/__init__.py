@@ -141,8 +141,9 @@ for _name, (_rule, _fixed, _defaults, _tags) in _TASKS.items():
     _fn.__name__ = _name
     _fn.__qualname__ = _name
     _fn.__doc__ = f"The {_rule!r} scenes" + (
-        f" with {', '.join(f'{k}={v!r}' for k, v in _fixed.items())}." if _fixed else "."
-    )
+        f" with {', '.join(f'{k}={v!r}' for k, v in _fixed.items())}" if _fixed else ""
+    ) + (f" (defaults: {', '.join(f'{k}={v!r}' for k, v in _defaults.items())})"
+         if _defaults else "") + "."
     SUITE.add(*_tags)(_fn)
 
 #: Names of every registered task.
