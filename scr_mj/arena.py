@@ -25,6 +25,7 @@ import colorsys
 import dataclasses
 from importlib import resources
 
+import numpy as np
 from lxml import etree
 
 #: Physics step of the dynamic mode (10 substeps per 0.25 s control step).
@@ -177,6 +178,19 @@ def build_arena_xml(
             contype="1", conaffinity="1", condim="1", friction="0 0 0",
         )
     return etree.tostring(root, pretty_print=True).decode()
+
+
+def place_obstacles(model, bodies, geoms, obstacles) -> None:
+    """Places and sizes the pillars of a compiled arena (`mujoco.MjModel`): (M, 3) rows (x, y,
+    radius) for the pillar bodies / geoms of `agent_elements` (they move at the next
+    kinematics pass)."""
+    obstacles = np.asarray(obstacles, dtype=float).reshape(len(geoms), 3)
+    model.body_pos[bodies, :2] = obstacles[:, :2]
+    model.geom_size[geoms, 0] = obstacles[:, 2]
+    # Bounding sphere and box of a vertical capsule (the cap's tip).
+    model.geom_rbound[geoms] = obstacles[:, 2] + model.geom_size[geoms, 1]
+    model.geom_aabb[geoms, 3:5] = obstacles[:, 2:3]
+    model.geom_aabb[geoms, 5] = obstacles[:, 2] + model.geom_size[geoms, 1]
 
 
 def agent_elements(model) -> dict:

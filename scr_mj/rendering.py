@@ -75,6 +75,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scr_mj import arena
+
 CAMERAS = ("top", "perspective")
 #: Outcome banner colours (RGB 0-255).
 BANNER_COLORS = {"success": (30, 140, 60), "collision": (200, 30, 30), "timeout": (200, 130, 0)}
@@ -253,6 +255,8 @@ class Recording:
         overlays: per control step, the `FrameOverlay` of the decision taken at its start
             (or None).
         task, case: where it came from (informative).
+        obstacles: (M, 3) the model's pillars (x, y, radius; parked ones included) in this
+            episode; None: as the renderer's model has them.
     """
 
     policy: str
@@ -267,6 +271,7 @@ class Recording:
     overlays: list
     task: str | None = None
     case: int | None = None
+    obstacles: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -372,6 +377,7 @@ def record_episode(env, policy, case: int | None = None, overlay: Callable | Non
         path=np.concatenate(capture.path), radii=capture.radii, goals=capture.goals,
         human_mask=capture.human_mask, events=capture.events, outcome=record.outcome,
         overlays=capture.overlays, task=task_name, case=env.task.case,
+        obstacles=env.physics.obstacles(),
     )
 
 
@@ -825,13 +831,17 @@ class FrameRenderer:
         return len(self._layout["geoms"]) - 1
 
     # -- state --------------------------------------------------------------------------------
-    def _set_scene(self, radii, goals) -> None:
+    def _set_scene(self, radii, goals, obstacles=None) -> None:
         radii = np.asarray(radii, float)
         goals = np.asarray(goals, float)
-        key = (radii.tobytes(), goals.tobytes())
+        key = (radii.tobytes(), goals.tobytes(),
+               None if obstacles is None else np.asarray(obstacles, float).tobytes())
         if key == self._scene_key:
             return
         m, layout = self.model, self._layout
+        if obstacles is not None:
+            arena.place_obstacles(m, layout["obstacle_bodies"], layout["obstacle_geoms"],
+                                  obstacles)
         geoms = layout["geoms"]
         m.geom_size[geoms, 0] = radii
         m.geom_rbound[geoms] = radii + m.geom_size[geoms, 1]
@@ -1101,7 +1111,7 @@ class FrameRenderer:
         trails of the last `trail` s (default `options.trail`; ``inf``: the whole past,
         unfaded), overlays, time line, and the outcome banner when `t` is at or past the end.
         """
-        self._set_scene(recording.radii, recording.goals)
+        self._set_scene(recording.radii, recording.goals, recording.obstacles)
         tc = min(max(float(t), 0.0), recording.duration)
         positions, velocities = recording.state_at(tc)
         trail = self.options.trail if trail is None else float(trail)
@@ -1138,10 +1148,10 @@ class FrameRenderer:
 
 def _agent_layout(model) -> dict:
     """qpos addresses (robot x, y, human_0 x, y, ...), geoms and goal sites of the agents."""
-    from scr_mj.arena import agent_elements
-
-    e = agent_elements(model)
-    return dict(qpos=np.array(e["qpos"]), geoms=np.array(e["geoms"]), sites=np.array(e["sites"]))
+    e = arena.agent_elements(model)
+    return dict(qpos=np.array(e["qpos"]), geoms=np.array(e["geoms"]), sites=np.array(e["sites"]),
+                obstacle_bodies=np.array(e["obstacle_bodies"], int),
+                obstacle_geoms=np.array(e["obstacle_geoms"], int))
 
 
 def _check_size(size) -> None:

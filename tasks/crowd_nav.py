@@ -215,15 +215,8 @@ class Physics(mujoco.Physics):
         """Places and sizes the pillars: (M, 3) rows (x, y, radius), one per pillar (their
         bodies move at the next forward pass, as a reset makes)."""
         layout = self._layout()
-        bodies, geoms = layout["obstacle_bodies"], layout["obstacle_geoms"]
-        obstacles = np.asarray(obstacles, dtype=float).reshape(len(geoms), 3)
-        model = self.model.ptr
-        model.body_pos[bodies, :2] = obstacles[:, :2]
-        model.geom_size[geoms, 0] = obstacles[:, 2]
-        # Bounding sphere and box of a vertical capsule (the cap's tip).
-        model.geom_rbound[geoms] = obstacles[:, 2] + model.geom_size[geoms, 1]
-        model.geom_aabb[geoms, 3:5] = obstacles[:, 2:3]
-        model.geom_aabb[geoms, 5] = obstacles[:, 2] + model.geom_size[geoms, 1]
+        arena.place_obstacles(self.model.ptr, layout["obstacle_bodies"],
+                              layout["obstacle_geoms"], obstacles)
 
     # -- named accessors ---------------------------------------------------------------------
     def robot_position(self) -> np.ndarray:

@@ -354,3 +354,23 @@ def test_learned_policies_render_with_their_shipped_weights(tmp_path, monkeypatc
     assert len(list(out.parent.glob("*.png"))) == 1
     assert run_cli(["render", "--policy", "lstm_rl", "--out", str(out)]) == 2
     assert "no shipped weights for policy 'lstm_rl'" in capsys.readouterr().err
+
+
+def test_a_recording_carries_its_pillars_to_the_renderer():
+    """Episodes with different pillars (scripted scenes) render each with its own."""
+    from scr_mj import scenes
+    from scr_mj.rendering import FrameRenderer, record_episode
+
+    env = load("circle_crossing_pillars", task_kwargs={"human_num": 0, "max_obstacles": 3})
+    first = record_episode(env, make_policy("orca"), case=0)
+    env.task.set_scene(scenes.Scene.make((0, -4), (0, 4), obstacles=[(2.5, 0.0, 0.6)]))
+    second = record_episode(env, make_policy("orca"))
+    np.testing.assert_array_equal(first.obstacles[:, 2], [0.4, 0.3, 0.3])
+    assert second.obstacles[0].tolist() == [2.5, 0.0, 0.6]
+    with FrameRenderer(env.physics.model, size=64) as renderer:
+        for recording in (second, first):
+            renderer.render_frame(recording, 0.0)
+            placed = np.concatenate([renderer.model.body_pos[renderer._layout[
+                "obstacle_bodies"], :2], renderer.model.geom_size[renderer._layout[
+                    "obstacle_geoms"], :1]], axis=1)
+            np.testing.assert_array_equal(placed, recording.obstacles)
