@@ -30,6 +30,7 @@ from .crowd_nav import (
     DEFAULT_TIME_LIMIT,
     EVENTS,
     HUMAN_FIELDS,
+    OBSTACLE_FIELDS,
     ROBOT_FIELDS,
     CrowdNavTask,
     Lookahead,
@@ -46,7 +47,8 @@ PILLARS = ((0.0, 0.0, 0.4), (-1.6, 1.4, 0.3), (1.6, -1.4, 0.3))
 
 __all__ = [
     "ALL_TASKS", "CONTROL_TIMESTEP", "CrowdNavTask", "EVENTS", "HUMAN_FIELDS", "Lookahead",
-    "Physics", "ROBOT_FIELDS", "StepInfo", "SUITE", "load", "make_environment",
+    "OBSTACLE_FIELDS", "PILLARS", "Physics", "ROBOT_FIELDS", "StepInfo", "SUITE", "load",
+    "make_environment",
 ]
 
 _TASK_KWARGS = frozenset(inspect.signature(CrowdNavTask.__init__).parameters) - {

@@ -5,7 +5,7 @@ import pytest
 from dm_env import StepType
 
 from scr_mj import arena, scenes
-from scr_mj.tasks import EVENTS, load
+from scr_mj.tasks import EVENTS, PILLARS, load
 
 DT = 0.25
 
@@ -452,12 +452,23 @@ def test_value_policies_see_pillars_as_standing_humans():
     assert not np.array_equal(seen, unseen)
 
 
-def test_training_on_a_task_with_obstacles_is_refused(tmp_path):
+def test_value_policies_train_with_the_pillars_as_standing_humans(tmp_path):
     from scr_mj.training.config import TrainConfig
     from scr_mj.training.run import TrainingRun
 
+    tiny = dict(il_episodes=3, il_epochs=1, episodes=2, batches_per_episode=2, batch_size=8,
+                val_every=0, checkpoint_every=2, target_update=2, workers=1, capacity=500,
+                torch_threads=1, task="circle_crossing_pillars")
+    run = TrainingRun(TrainConfig(policy="sarl", **tiny), tmp_path / "sarl", progress=False)
+    run.run()
+    m = run.memory
+    assert m.max_humans == 5 + 3 and m.mask[:len(m)].all()
+    np.testing.assert_array_equal(m.humans[:len(m), 5:, [0, 1, 4]],
+                                  np.broadcast_to(np.array(PILLARS, np.float32),
+                                                  (len(m), 3, 3)))
+    np.testing.assert_array_equal(m.humans[:len(m), 5:, 2:4], 0.0)
     with pytest.raises(ValueError, match="static obstacles"):
-        TrainingRun(TrainConfig(policy="sarl", task="circle_crossing_pillars"), tmp_path)
+        TrainingRun(TrainConfig(policy="scr", **tiny), tmp_path / "scr")
 
 
 def test_dynamic_physics_stops_the_robot_at_every_pillar():

@@ -33,6 +33,8 @@ class EpisodeRecord:
         human_time_continued: whether the humans were run on after the robot's success.
         obstacle_distances: (T,) minimum surface distance robot-obstacle over each step (m;
             inf without obstacles); None in records from before obstacles existed.
+        obstacles: (M, 3) the scene's static obstacles (x, y, radius); None on tasks
+            without obstacles.
     """
 
     case: int | None
@@ -50,6 +52,7 @@ class EpisodeRecord:
     human_arrival_times: np.ndarray
     human_time_continued: bool = False
     obstacle_distances: np.ndarray | None = None
+    obstacles: np.ndarray | None = None
 
     @property
     def robot_positions(self) -> np.ndarray:
@@ -97,6 +100,8 @@ class EpisodeRecorder:
         self.robot_radius = float(first_observation["robot"][4])
         self.robot_v_pref = float(first_observation["robot"][7])
         self.human_radii = first_observation["humans"][mask, 4].copy()
+        self.obstacles = (first_observation["obstacles"][first_observation["obstacle_mask"]]
+                          .copy() if "obstacles" in first_observation else None)
         self._robot = [first_observation["robot"].copy()]
         self._humans = [first_observation["humans"][mask].copy()]
         self._actions, self._min_distances, self._rewards, self._events = [], [], [], []
@@ -127,4 +132,5 @@ class EpisodeRecorder:
             outcome=outcome, human_arrival_times=np.asarray(human_arrival_times, float),
             human_time_continued=continued,
             obstacle_distances=np.array(self._obstacle_distances, dtype=float),
+            obstacles=self.obstacles,
         )

@@ -61,7 +61,8 @@ def transitions(records: list[EpisodeRecord], max_humans: int, gamma: float,
     """Replay-memory arrays of the steps of `records` (timeouts dropped unless kept).
 
     Imitation transitions carry their Monte-Carlo return as a fixed target; RL transitions
-    are flagged to bootstrap.
+    are flagged to bootstrap. A scene's static obstacles follow its humans as humans standing
+    still (px, py, 0, 0, radius), as the value policies see them (`max_humans` counts both).
     """
     parts: dict[str, list] = {}
     for r in records:
@@ -71,9 +72,12 @@ def transitions(records: list[EpisodeRecord], max_humans: int, gamma: float,
         if steps == 0:
             continue
         humans = np.zeros((steps + 1, max_humans, 5), np.float32)
-        humans[:, :r.human_states.shape[1]] = r.human_states
+        h = r.human_states.shape[1]
+        humans[:, :h] = r.human_states
+        obstacles = np.zeros((0, 3)) if r.obstacles is None else r.obstacles
+        humans[:, h:h + len(obstacles)][..., [0, 1, 4]] = obstacles
         mask = np.zeros((steps + 1, max_humans), bool)
-        mask[:, :r.human_states.shape[1]] = True
+        mask[:, :h + len(obstacles)] = True
         discount = gamma ** (r.dt * r.robot_v_pref)
         done = np.zeros(steps, bool)
         done[-1] = r.outcome in ("success", "collision")
@@ -114,10 +118,11 @@ class TrainingRun:
         else:
             self.policy = ValuePolicy(c.policy, value_config, seed=c.seed + 1)
         self.env = load(c.task, task_kwargs={**c.task_kwargs(), "phase": "train", "case": 0})
-        if self.env.task.max_obstacles:
-            raise ValueError(f"task {c.task!r} has static obstacles: training on them is not "
-                             f"supported (the replay memory holds humans only)")
-        self.max_humans = self.env.task.max_humans
+        if self.env.task.max_obstacles and c.policy == "scr":
+            raise ValueError(f"task {c.task!r} has static obstacles: SCR does not train on "
+                             f"them (its empowerment is the humans'; the other policies do)")
+        # Rows per state: the humans, then the obstacles as humans standing still.
+        self.max_humans = self.env.task.max_humans + self.env.task.max_obstacles
         self.memory = ReplayMemory(c.capacity, self.max_humans, self.policy.features_np)
         self.sample_rng = np.random.default_rng(c.seed + 2)
         if c.policy == "scr":
