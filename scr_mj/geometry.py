@@ -1,5 +1,5 @@
-"""Distances between moving discs, and to static ones (compiled with numba: they run every
-control step).
+"""Distances between moving discs (compiled with numba: they run every control step). A static
+disc (an obstacle) is one whose positions do not change.
 
 Agents move in straight lines between recorded instants (exactly so in kinematic mode, between
 physics substeps in dynamic mode). The smallest centre distance of two agents over such an
@@ -28,10 +28,11 @@ def segment_origin_distance(sx: float, sy: float, ex: float, ey: float) -> float
 
 @numba.njit(cache=True)
 def path_min_surface_distance(path, radii, active) -> float:
-    """Minimum surface distance robot-human along recorded paths.
+    """Minimum surface distance robot-human (or robot-obstacle) along recorded paths.
 
     Args:
-        path: (T, 1 + H, 2) agent positions at T >= 1 instants, robot in row 0.
+        path: (T, 1 + H, 2) agent positions at T >= 1 instants, robot in row 0 (an obstacle:
+            the same position at every instant).
         radii: (1 + H,) disc radii.
         active: (H,) bool, which humans count.
 
@@ -86,55 +87,3 @@ def candidate_min_surface_distances(positions, robot_next, human_next, radii, ac
             out[k] = min(out[k], d - surface)
     return out
 
-
-@numba.njit(cache=True)
-def path_min_obstacle_distance(path, radius, obstacles) -> float:
-    """Minimum surface distance between a disc moving along a recorded path and static discs.
-
-    Args:
-        path: (T, 2) the disc's centre at T >= 1 instants (straight between them).
-        radius: the moving disc's radius.
-        obstacles: (M, 3) static discs (x, y, radius).
-
-    Returns:
-        min over the obstacles and the T - 1 segments of (centre distance - both radii); inf
-        if there is no obstacle.
-    """
-    best = np.inf
-    for o in range(obstacles.shape[0]):
-        sx = obstacles[o, 0] - path[0, 0]
-        sy = obstacles[o, 1] - path[0, 1]
-        centre = math.hypot(sx, sy)
-        for t in range(1, path.shape[0]):
-            ex = obstacles[o, 0] - path[t, 0]
-            ey = obstacles[o, 1] - path[t, 1]
-            centre = min(centre, segment_origin_distance(sx, sy, ex, ey))
-            sx, sy = ex, ey
-        best = min(best, centre - radius - obstacles[o, 2])
-    return best
-
-
-@numba.njit(cache=True)
-def candidate_min_obstacle_distances(start, ends, radius, obstacles):
-    """Minimum surface distance to static discs over one straight step for K candidate end
-    points of a moving disc.
-
-    Args:
-        start: (2,) the disc's centre at the start of the step.
-        ends: (K, 2) its candidate end points.
-        radius: the moving disc's radius.
-        obstacles: (M, 3) static discs (x, y, radius).
-
-    Returns:
-        (K,) array, inf where there is no obstacle.
-    """
-    out = np.full(ends.shape[0], np.inf)
-    for o in range(obstacles.shape[0]):
-        sx = obstacles[o, 0] - start[0]
-        sy = obstacles[o, 1] - start[1]
-        surface = radius + obstacles[o, 2]
-        for k in range(ends.shape[0]):
-            d = segment_origin_distance(sx, sy, obstacles[o, 0] - ends[k, 0],
-                                        obstacles[o, 1] - ends[k, 1])
-            out[k] = min(out[k], d - surface)
-    return out

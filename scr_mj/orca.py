@@ -271,6 +271,17 @@ def _lp3(dx, dy, px, py, n_lines, n_obst, begin_line, radius, rx, ry, qdx, qdy, 
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def _cutoff_projection(wx, wy, w_len, circle_radius, one):
+    """``_orca_u``'s result when the relative velocity is projected on a cut-off circle:
+    ``w`` from the circle's centre to it, ``w_len`` its length, the circle's radius."""
+    inv_w = one / w_len
+    uwx = wx * inv_w
+    uwy = wy * inv_w
+    scale = circle_radius - w_len
+    return scale * uwx, scale * uwy, uwy, -uwx
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _orca_u(rpx, rpy, rvx, rvy, dist_sq, comb_r, inv_time_horizon, inv_time_step, zero, one):
     """RVO2's ORCA construction for one pair (``Agent::computeNewVelocity``): relative
     position ``rp`` (other - self), relative velocity ``rv`` (self - other), squared centre
@@ -287,15 +298,7 @@ def _orca_u(rpx, rpy, rvx, rvy, dist_sq, comb_r, inv_time_horizon, inv_time_step
         dot = wx * rpx + wy * rpy
         if dot < zero and dot * dot > comb_r_sq * w_len_sq:
             # Project on the cut-off circle.
-            w_len = np.sqrt(w_len_sq)
-            inv_w = one / w_len
-            uwx = wx * inv_w
-            uwy = wy * inv_w
-            dirx = uwy
-            diry = -uwx
-            scale = comb_r * inv_time_horizon - w_len
-            ux = scale * uwx
-            uy = scale * uwy
+            return _cutoff_projection(wx, wy, np.sqrt(w_len_sq), comb_r * inv_time_horizon, one)
         else:
             # Project on the legs.
             leg = np.sqrt(dist_sq - comb_r_sq)
@@ -315,15 +318,8 @@ def _orca_u(rpx, rpy, rvx, rvy, dist_sq, comb_r, inv_time_horizon, inv_time_step
         # Collision: project on the cut-off circle of time time_step.
         wx = rvx - inv_time_step * rpx
         wy = rvy - inv_time_step * rpy
-        w_len = np.sqrt(wx * wx + wy * wy)
-        inv_w = one / w_len
-        uwx = wx * inv_w
-        uwy = wy * inv_w
-        dirx = uwy
-        diry = -uwx
-        scale = comb_r * inv_time_step - w_len
-        ux = scale * uwx
-        uy = scale * uwy
+        return _cutoff_projection(wx, wy, np.sqrt(wx * wx + wy * wy), comb_r * inv_time_step,
+                                  one)
 
     return ux, uy, dirx, diry
 

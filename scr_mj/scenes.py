@@ -146,6 +146,7 @@ class _Builder:
         self.agents = [(*ROBOT_START, *ROBOT_GOAL, params.robot_radius)]
         self.v_prefs: list[float] = []
         self.obstacles = as_obstacles(params.obstacles)
+        self._obstacle_rows = [(x, y, x, y, r) for x, y, r in self.obstacles]  # as agents
         self.rejections = 0  # draws rejected for an obstacle
 
     def _attributes(self) -> tuple[float, float]:
@@ -155,9 +156,11 @@ class _Builder:
             return radius, v_pref
         return self.params.human_radius, self.params.human_v_pref
 
-    def _clear(self, x: float, y: float, radius: float, fields: tuple[int, ...]) -> bool:
-        """True if (x, y) keeps the clearance to every earlier agent's position/goal fields."""
-        for agent in self.agents:
+    def _clear(self, x: float, y: float, radius: float, fields: tuple[int, ...],
+               others=None) -> bool:
+        """True if (x, y) keeps the clearance to the position/goal fields of every earlier
+        agent (or of `others`, rows like the agents')."""
+        for agent in self.agents if others is None else others:
             min_dist = radius + agent[4] + self.params.discomfort_dist
             for f in fields:
                 if np.hypot(x - agent[f], y - agent[f + 1]) < min_dist:
@@ -167,14 +170,13 @@ class _Builder:
     def _off_obstacles(self, x: float, y: float, radius: float) -> bool:
         """True if a disc at (x, y) keeps the clearance to every obstacle (no obstacle: True,
         without a draw, so CrowdNav's cases are unchanged)."""
-        for ox, oy, r in self.obstacles:
-            if np.hypot(x - ox, y - oy) < radius + r + self.params.discomfort_dist:
-                self.rejections += 1
-                if self.rejections > MAX_OBSTACLE_REJECTIONS:
-                    raise ValueError(f"no room for the humans clear of the obstacles "
-                                     f"{self.obstacles.tolist()}")
-                return False
-        return True
+        if self._clear(x, y, radius, (0,), self._obstacle_rows):
+            return True
+        self.rejections += 1
+        if self.rejections > MAX_OBSTACLE_REJECTIONS:
+            raise ValueError(f"no room for the humans clear of the obstacles "
+                             f"{self.obstacles.tolist()}")
+        return False
 
     def add(self, px, py, gx, gy, radius, v_pref):
         self.agents.append((px, py, gx, gy, radius))

@@ -26,6 +26,22 @@ OM_FEATURES = CELL_NUM * CELL_NUM * OM_CHANNELS
 OM_LAYOUTS = ("channel_major", "interleaved")
 
 
+def observed_obstacles(observation) -> np.ndarray | None:
+    """The (M, 3) static obstacles (x, y, radius) of an observation; None on a task without
+    obstacles."""
+    if "obstacles" not in observation:
+        return None
+    return observation["obstacles"][observation["obstacle_mask"]]
+
+
+def standing_humans(obstacles: np.ndarray) -> np.ndarray:
+    """Human rows (M, 5) of static obstacles (M, 3): humans at rest (px, py, 0, 0, radius),
+    as the value networks, which know only humans, see obstacles."""
+    rows = np.zeros((len(obstacles), 5))
+    rows[:, [0, 1, 4]] = obstacles
+    return rows
+
+
 def rotate(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
     """Robot-centric rows (..., H, 13) for robot states (..., 9) and humans (..., H, 5).
 

@@ -37,12 +37,7 @@ from dm_control.suite import base
 from dm_env import specs
 
 from scr_mj import arena, rewards, scenes
-from scr_mj.geometry import (
-    candidate_min_obstacle_distances,
-    candidate_min_surface_distances,
-    path_min_obstacle_distance,
-    path_min_surface_distance,
-)
+from scr_mj.geometry import candidate_min_surface_distances, path_min_surface_distance
 from scr_mj.humans import HumanCrowdPolicy
 
 CONTROL_TIMESTEP = 0.25
@@ -507,6 +502,9 @@ class CrowdNavTask(base.Task):
         m, m_max = s.obstacle_num, self.max_obstacles
         self._obstacles = s.obstacles.copy()
         self.obstacle_mask = np.arange(m_max) < m
+        # Robot-obstacle distances are robot-"human" ones with the obstacles as discs at rest.
+        self._obstacle_radii = np.concatenate([[s.robot_radius], self._obstacles[:, 2]])
+        self._all_obstacles = np.ones(m, dtype=bool)
         parked_obstacles = np.concatenate(
             [OBSTACLE_PARKING + np.stack([2.0 * np.arange(m_max), np.zeros(m_max)], axis=1),
              np.full((m_max, 1), 0.3)], axis=1)
@@ -563,8 +561,13 @@ class CrowdNavTask(base.Task):
         path = physics.substep_positions()
         radii = self._radii
         d_min = path_min_surface_distance(path, radii, self.human_mask)
-        d_obstacle = (path_min_obstacle_distance(path[:, 0], radii[0], self._obstacles)
-                      if len(self._obstacles) else np.inf)
+        d_obstacle = np.inf
+        if len(self._obstacles):
+            centres = self._obstacles[:, :2]
+            at_rest = np.broadcast_to(centres, (len(path), *centres.shape))
+            d_obstacle = path_min_surface_distance(
+                np.concatenate([path[:, :1], at_rest], axis=1), self._obstacle_radii,
+                self._all_obstacles)
         # Hitting an obstacle is a collision (and no discomfort: that is about people).
         d_event = d_min if d_obstacle >= 0.0 else min(d_min, d_obstacle)
         time = physics.time()
@@ -728,8 +731,10 @@ class CrowdNavTask(base.Task):
             positions, robot_next, human_next, self._radii, self.human_mask
         )
         if len(self._obstacles):
-            d_obstacle = candidate_min_obstacle_distances(positions[0], robot_next,
-                                                          self._radii[0], self._obstacles)
+            centres = self._obstacles[:, :2]
+            d_obstacle = candidate_min_surface_distances(
+                np.concatenate([positions[:1], centres]), robot_next, centres,
+                self._obstacle_radii, self._all_obstacles)
             d_min = np.where(d_obstacle < 0.0, np.minimum(d_min, d_obstacle), d_min)
         to_goal = robot_next - self.robot_goal
         reached = np.sqrt(np.einsum("ki,ki->k", to_goal, to_goal)) < self._radii[0]

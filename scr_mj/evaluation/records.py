@@ -6,6 +6,8 @@ import dataclasses
 
 import numpy as np
 
+from scr_mj import state
+
 OUTCOMES = ("success", "collision", "timeout")
 
 
@@ -100,8 +102,7 @@ class EpisodeRecorder:
         self.robot_radius = float(first_observation["robot"][4])
         self.robot_v_pref = float(first_observation["robot"][7])
         self.human_radii = first_observation["humans"][mask, 4].copy()
-        self.obstacles = (first_observation["obstacles"][first_observation["obstacle_mask"]]
-                          .copy() if "obstacles" in first_observation else None)
+        self.obstacles = state.observed_obstacles(first_observation)
         self._robot = [first_observation["robot"].copy()]
         self._humans = [first_observation["humans"][mask].copy()]
         self._actions, self._min_distances, self._rewards, self._events = [], [], [], []

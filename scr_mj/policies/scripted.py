@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scr_mj import humans
+from scr_mj import humans, state
 from scr_mj.orca import orca_velocities
 from scr_mj.policies.base import Policy, register
 
@@ -55,10 +55,9 @@ class OrcaRobot(Policy):
         pref[0] = _goal_velocity(robot, 1.0)
         max_speeds = np.ones(len(positions))
         max_speeds[0] = robot[7]
-        obstacles = None
-        if "obstacles" in observation:  # static pillars, inflated like the agents
-            obstacles = observation["obstacles"][observation["obstacle_mask"]].copy()
-            obstacles[:, 2] += humans.ORCA_RADIUS_MARGIN + self.safety_space
+        obstacles = state.observed_obstacles(observation)
+        if obstacles is not None:  # static pillars, inflated like the agents
+            obstacles = obstacles + [0.0, 0.0, humans.ORCA_RADIUS_MARGIN + self.safety_space]
         new = orca_velocities(
             positions, velocities, radii, pref, max_speeds, time_step=env.control_timestep(),
             neighbor_dist=humans.NEIGHBOR_DIST, max_neighbors=humans.MAX_NEIGHBORS,

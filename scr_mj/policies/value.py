@@ -31,11 +31,8 @@ _PLACEHOLDER_HUMAN = np.array([0.0, -10.0, 0.0, 0.0, 0.3])
 def _with_static_humans(humans, mask, observation):
     """Human rows (H + M, 5) and mask with the observation's obstacles appended as humans at
     rest (px, py, 0, 0, radius)."""
-    static = observation["obstacles"][observation["obstacle_mask"]]
-    rows = np.zeros((len(static), humans.shape[-1]))
-    rows[:, [0, 1, 4]] = static
-    return (np.concatenate([humans, rows]),
-            np.concatenate([mask, np.ones(len(static), dtype=bool)]))
+    rows = state.standing_humans(state.observed_obstacles(observation))
+    return (np.concatenate([humans, rows]), np.concatenate([mask, np.ones(len(rows), bool)]))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from scr_mj import atomic
+from scr_mj import atomic, state
 from scr_mj.evaluation import metrics, run_episode, run_episodes
 from scr_mj.evaluation.records import EpisodeRecord
 from scr_mj.policies import make_policy
@@ -74,10 +74,11 @@ def transitions(records: list[EpisodeRecord], max_humans: int, gamma: float,
         humans = np.zeros((steps + 1, max_humans, 5), np.float32)
         h = r.human_states.shape[1]
         humans[:, :h] = r.human_states
-        obstacles = np.zeros((0, 3)) if r.obstacles is None else r.obstacles
-        humans[:, h:h + len(obstacles)][..., [0, 1, 4]] = obstacles
+        standing = state.standing_humans(np.zeros((0, 3)) if r.obstacles is None
+                                         else r.obstacles)
+        humans[:, h:h + len(standing)] = standing
         mask = np.zeros((steps + 1, max_humans), bool)
-        mask[:, :h + len(obstacles)] = True
+        mask[:, :h + len(standing)] = True
         discount = gamma ** (r.dt * r.robot_v_pref)
         done = np.zeros(steps, bool)
         done[-1] = r.outcome in ("success", "collision")
