@@ -6,7 +6,10 @@ import dataclasses
 import json
 from pathlib import Path
 
-import tomllib
+try:
+    import tomllib
+except ImportError:  # Python 3.10: the same parser as a package
+    import tomli as tomllib
 
 from scr_mj import atomic
 
