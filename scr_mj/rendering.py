@@ -1498,7 +1498,7 @@ def cmd_render(args) -> int:
     # fallback).
     ensure_gl_backend(verbose=not args.quiet)
     from scr_mj import atomic, scenes
-    from scr_mj.policies import make_policy, policy_names
+    from scr_mj.policies import make_policy, policy_factory
     from scr_mj.tasks import ALL_TASKS
 
     # -- every check before any work -------------------------------------------------------
@@ -1506,8 +1506,7 @@ def cmd_render(args) -> int:
         raise ValueError(f"unknown task {args.task!r}; available: {', '.join(ALL_TASKS)}")
     specs = _parse_policies(args)
     for name, weights in specs:
-        if name not in policy_names():
-            raise ValueError(f"unknown policy {name!r}; available: {', '.join(policy_names())}")
+        policy_factory(name)  # raises on an unknown name
         if weights is not None and not Path(weights).is_file():
             raise ValueError(f"weights file {weights!r} does not exist")
     # Learned policies without --weights load their shipped weights (or say there are none).

@@ -159,6 +159,47 @@ def test_cli_evaluate_bad_input_is_reported_before_work(argv, needle, tmp_path, 
     assert not out.exists()
 
 
+MY_POLICIES = """
+import numpy as np
+from scr_mj.policies import Policy
+
+class Straight(Policy):
+    name = "straight"
+    def act(self, observation, env):
+        robot = observation["robot"]
+        return robot[5:7] - robot[0:2]
+
+NOT_CALLABLE = 3
+
+def not_a_policy():
+    return object()
+"""
+
+
+def test_a_policy_of_ones_own_by_module_and_class(tmp_path, monkeypatch, capsys):
+    """`--policy module:Class` evaluates a user's class from a module in the current
+    directory (in worker processes too); bad specs name what is wrong."""
+    import sys
+
+    (tmp_path / "my_policies.py").write_text(MY_POLICIES)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    monkeypatch.delitem(sys.modules, "my_policies", raising=False)
+    out = tmp_path / "r.json"
+    assert main(["evaluate", "--policy", "my_policies:Straight", "--episodes", "2",
+                 "--workers", "2", "--out", str(out), "--quiet"]) == 0
+    result = json.loads(out.read_text())
+    assert result["config"]["policy"] == {"name": "straight"} and result["episodes"] == 2
+    for spec, needle in [("my_policies:Nope", "module 'my_policies' has no 'Nope'"),
+                         ("no_such_module:X", "cannot import module 'no_such_module'"),
+                         ("my_policies:NOT_CALLABLE", "is not a class or function"),
+                         ("my_policies:not_a_policy", "made a object, not a"),
+                         ("my_policies:", "write module:Class")]:
+        with pytest.raises(ValueError, match=needle):
+            make_policy(spec)
+    monkeypatch.delitem(sys.modules, "my_policies")
+
+
 def test_cli_evaluate_unwritable_output(tmp_path, capsys):
     code = main(["evaluate", "--policy", "orca", "--out", str(tmp_path / "no" / "r.json")])
     assert code == 2

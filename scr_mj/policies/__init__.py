@@ -1,8 +1,15 @@
 """Robot policies, all behind one interface (`Policy`) and one registry (`make_policy`)."""
 
 from scr_mj.policies import scripted, value  # noqa: F401  (register orca, linear, cadrl, ...)
-from scr_mj.policies.base import Policy, make_policy, needs_weights, policy_names, register
+from scr_mj.policies.base import (
+    Policy,
+    make_policy,
+    needs_weights,
+    policy_factory,
+    policy_names,
+    register,
+)
 from scr_mj.policies.value import ValueConfig, ValuePolicy
 
 __all__ = ["Policy", "ValueConfig", "ValuePolicy", "make_policy", "needs_weights",
-           "policy_names", "register"]
+           "policy_factory", "policy_names", "register"]

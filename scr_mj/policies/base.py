@@ -63,29 +63,78 @@ def policy_names() -> tuple[str, ...]:
 
 def needs_weights(name: str) -> bool:
     """Whether the policy named `name` is learned (loads a weights file)."""
-    return bool(getattr(_get(name), "learned", False))
+    return bool(getattr(policy_factory(name), "learned", False))
 
 
-def _get(name: str):
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown policy {name!r}; available: {', '.join(policy_names())}")
-    return _REGISTRY[name]
+def policy_factory(name: str) -> Callable[..., Policy]:
+    """The factory of `name`: a registered name, or ``"module:attribute"`` naming a `Policy`
+    class (or a factory returning one) in an importable module, e.g. ``mypolicies:Cautious``
+    (the current directory is searched too, as ``python -m`` would).
+
+    Raises:
+        ValueError: naming what is wrong (unknown name, module not importable, no such
+            attribute, not callable).
+    """
+    if ":" not in name:
+        if name not in _REGISTRY:
+            raise ValueError(f"unknown policy {name!r}; available: {', '.join(policy_names())} "
+                             "(or module:Class for a policy of your own)")
+        return _REGISTRY[name]
+    module_name, _, attribute = name.partition(":")
+    if not module_name or not attribute:
+        raise ValueError(f"policy {name!r}: write module:Class, e.g. mypolicies:Cautious")
+    try:
+        module = _import(module_name)
+    except ImportError as error:
+        raise ValueError(f"policy {name!r}: cannot import module {module_name!r} "
+                         f"({error})") from None
+    factory = module
+    for part in attribute.split("."):
+        if not hasattr(factory, part):
+            raise ValueError(f"policy {name!r}: module {module_name!r} has no {attribute!r}")
+        factory = getattr(factory, part)
+    if not callable(factory):
+        raise ValueError(f"policy {name!r}: {attribute!r} is not a class or function")
+    return factory
+
+
+def _import(module_name: str):
+    """Imports `module_name`, also from the current directory (console scripts leave it off
+    `sys.path`)."""
+    import importlib
+    import os
+    import sys
+
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        cwd = os.getcwd()
+        top = module_name.split(".")[0]
+        if error.name != top or cwd in sys.path or "" in sys.path:
+            raise
+        sys.path.append(cwd)
+        return importlib.import_module(module_name)
 
 
 def make_policy(name: str, weights: str | None = None, **kwargs) -> Policy:
     """Builds the registered policy `name`.
 
     Args:
-        name: a name in `policy_names()`.
+        name: a name in `policy_names()`, or ``"module:Class"`` (see `policy_factory`).
         weights: a weights file, for learned policies.
         **kwargs: policy settings.
 
     Raises:
         ValueError: on an unknown name, or weights given to a policy that takes none.
     """
-    factory = _get(name)
+    factory = policy_factory(name)
     if getattr(factory, "learned", False):
-        return factory(weights=weights, **kwargs)
-    if weights is not None:
+        policy = factory(weights=weights, **kwargs)
+    elif weights is not None:
         raise ValueError(f"policy {name!r} is not learned and takes no weights (got {weights!r})")
-    return factory(**kwargs)
+    else:
+        policy = factory(**kwargs)
+    if not isinstance(policy, Policy):
+        raise ValueError(f"policy {name!r} made a {type(policy).__name__}, not a "
+                         "scr_mj.policies.Policy")
+    return policy
