@@ -26,7 +26,8 @@ def file_sha256(path) -> str:
 
 
 def weights_provenance(weights) -> dict:
-    """What a results file records about the weights it evaluated: their path, SHA-256 and the
+    """What a results file records about the weights it evaluated: their path (inside the
+    package for shipped weights, e.g. ``scr_mj/pretrained/sarl/policy.pt``), SHA-256 and the
     settings that trained them (``training``: the run's ``config.json`` in the weights' folder,
     as `scr-mj train` and the shipped weights have it; None without one). The training
     settings name the variant (e.g. SCR's blend and schedule) a result belongs to."""
@@ -34,6 +35,10 @@ def weights_provenance(weights) -> dict:
         return {"weights": None, "weights_sha256": None, "training": None}
     path = Path(weights)
     training = None
+    package = Path(scr_mj.__file__).resolve().parent
+    shown = str(path)
+    if path.resolve().is_relative_to(package):  # shipped weights: named inside the package
+        shown = str(Path("scr_mj") / path.resolve().relative_to(package))
     beside = path.parent / "config.json"
     if beside.is_file():
         try:
@@ -42,7 +47,7 @@ def weights_provenance(weights) -> dict:
             data = None
         if isinstance(data, dict) and "policy" in data and "episodes" in data:
             training = data
-    return {"weights": str(path), "weights_sha256": file_sha256(path), "training": training}
+    return {"weights": shown, "weights_sha256": file_sha256(path), "training": training}
 
 
 def _clean(value):
