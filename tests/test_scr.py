@@ -21,6 +21,8 @@ def test_blends_follow_their_equations():
                                0.9 * y + 0.1 * bonus)
     torch.testing.assert_close(blend_targets(y, bonus, reward, boot, "additive", 0.1),
                                y + 0.1 * bonus)
+    torch.testing.assert_close(blend_targets(y, bonus, reward, boot, "additive_centered", 0.1),
+                               y + 0.1 * (bonus - 3.0))
     eq7 = blend_targets(y, bonus, reward, boot, "paper_eq7", 0.25)
     # Bootstrapped: (1 - b) I + b r + gamma V' with gamma V' = y - r.
     assert float(eq7[1]) == pytest.approx(0.75 * 4.0 + 0.25 * 0.1 + (0.2 - 0.1))

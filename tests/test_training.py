@@ -381,3 +381,48 @@ def test_shipped_weights_say_when_they_are_interim(tmp_path, monkeypatch, capsys
     assert capsys.readouterr().err == ""
     with pytest.raises(ValueError, match="no shipped weights for policy 'lstm_rl'"):
         make_policy("lstm_rl")
+
+
+def test_every_shipped_policy_comes_with_its_record():
+    """Each folder of scr_mj/pretrained holds weights that load under its name, the run's
+    config (full schedule, dynamic physics), a final status agreeing with the training log, and
+    a 500-scene test evaluation of exactly these weights recording that config."""
+    import csv
+    import json
+
+    from scr_mj.evaluation.report import file_sha256
+    from scr_mj.policies.value import PRETRAINED_DIR
+
+    folders = sorted(p for p in PRETRAINED_DIR.iterdir() if (p / "policy.pt").is_file())
+    assert {"cadrl", "lstm_rl", "sarl", "ib"} <= {p.name for p in folders}
+    for folder in folders:
+        name = folder.name
+        policy = make_policy(name)
+        assert policy.name == name
+        config = json.loads((folder / "config.json").read_text())
+        assert config["policy"] == name and config["dynamics"] == "dynamic", name
+        status = json.loads((folder / "status.json").read_text())
+        with open(folder / "log.csv", newline="") as f:
+            rl_rows = sum(row["stage"] == "rl" for row in csv.DictReader(f))
+        assert status["final"] is True and status["rl_episodes_done"] == rl_rows == \
+            config["episodes"] == status["rl_episodes_scheduled"], name
+        (evaluation,) = folder.glob("eval_test500_dynamic_*.json")
+        result = json.loads(evaluation.read_text())
+        assert result["episodes"] == 500 and result["config"]["task_kwargs"]["phase"] == "test"
+        assert result["config"]["weights_sha256"] == file_sha256(folder / "policy.pt"), name
+        assert result["config"]["training"] == config, name
+
+
+def test_each_validation_keeps_the_weights_it_validated(tmp_path):
+    import csv
+
+    policy = train(TrainConfig(policy="cadrl", seed=2, **dict(TINY, val_every=2, val_episodes=2)),
+                   tmp_path / "run", progress=False)
+    with open(tmp_path / "run" / "val.csv", newline="") as f:
+        episodes = [int(row["episode"]) for row in csv.DictReader(f)]
+    assert episodes == [2, 4]
+    kept = sorted((tmp_path / "run" / "validated").iterdir())
+    assert [p.name for p in kept] == ["policy_00002.pt", "policy_00004.pt"]
+    last = ValuePolicy.load(kept[-1])  # the last validation saw the final weights
+    assert all(torch.equal(a, b) for a, b in zip(last.net.parameters(), policy.net.parameters(),
+                                                 strict=True))

@@ -58,7 +58,7 @@ class TrainConfig:
         val_episodes: validation episodes (the first cases of the val phase).
         checkpoint_every: RL episodes between checkpoints.
         scr_blend: how SCR blends the humans' empowerment into the value targets: ``code``,
-            ``additive`` or ``paper_eq7`` (`scr_mj.training.scr`).
+            ``additive``, ``paper_eq7`` or ``additive_centered`` (`scr_mj.training.scr`).
         scr_beta: the blend weight (None: 0.1 for code/additive, 0.25 for paper_eq7).
         empowerment_every: SCR's empowerment networks take their training step on every
             k-th optimiser step (1: on every batch, the SCR code's schedule).

@@ -352,6 +352,10 @@ class TrainingRun:
                                            if s[k]["mean"] == s[k]["mean"] else ""
                                            for k in VAL_FIELDS[1:]}}
         self._append("val.csv", VAL_FIELDS, row)
+        # The weights each validation saw, to ship the best-validated ones if a run's last
+        # episodes do worse.
+        (self.out / "validated").mkdir(exist_ok=True)
+        self.policy.save(self.out / "validated" / f"policy_{self.episode:05d}.pt")
         return row
 
     def run(self, resume: bool = False) -> ValuePolicy:

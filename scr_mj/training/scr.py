@@ -12,6 +12,12 @@ Each optimiser step on a batch of transitions (t -> t + 1):
    ``additive``: y' = y + beta b; ``paper_eq7`` (Eq. 7 applied to the reward): the step reward
    r becomes (1 - beta) b + beta r, beta = 0.25, so y' = (1 - beta) b + beta r + gamma V' for
    bootstrapped transitions and (1 - beta) b + beta y for imitation returns;
+   ``additive_centered``: y' = y + beta (b - mean of b over the batch). The plain additive
+   bonus pays beta * mean(I) for every step the episode lasts; once the estimate settles
+   near 0.23 (the additive run's networks at the end) that is 0.023 a step, more than
+   reaching the goal later costs, and the robot learns to dawdle (the additive run's test
+   time 13.1 s, timeouts 3.8%). Centring keeps what the bonus says about one state against
+   another and removes the reward for lasting;
 3. the value network regresses onto y'.
 
 That is the SCR code's schedule (``empowerment_every=1``, ``bonus="live"``): with it a batch
@@ -34,9 +40,9 @@ import torch
 from scr_mj import empowerment, state
 from scr_mj.training.learner import VALUE_BLOCK, BlockCache, ValueLearner
 
-BLENDS = ("code", "additive", "paper_eq7")
+BLENDS = ("code", "additive", "paper_eq7", "additive_centered")
 BONUS_SOURCES = ("live", "snapshot")
-DEFAULT_BETA = {"code": 0.1, "additive": 0.1, "paper_eq7": 0.25}
+DEFAULT_BETA = {"code": 0.1, "additive": 0.1, "paper_eq7": 0.25, "additive_centered": 0.1}
 
 
 def blend_targets(y, bonus, reward, bootstrap, blend: str, beta: float) -> torch.Tensor:
@@ -52,6 +58,8 @@ def blend_targets(y, bonus, reward, bootstrap, blend: str, beta: float) -> torch
         return (1.0 - beta) * y + beta * bonus
     if blend == "additive":
         return y + beta * bonus
+    if blend == "additive_centered":
+        return y + beta * (bonus - bonus.mean())
     if blend == "paper_eq7":  # the reward r becomes (1 - beta) b + beta r
         return torch.where(bootstrap, y - (1.0 - beta) * reward, beta * y) + (1.0 - beta) * bonus
     raise ValueError(f"scr_blend must be one of {BLENDS}, got {blend!r}")
