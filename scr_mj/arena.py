@@ -196,8 +196,9 @@ def place_obstacles(model, bodies, geoms, obstacles) -> None:
 def agent_elements(model) -> dict:
     """Ids and addresses of every agent's elements in a compiled arena (`mujoco.MjModel`).
 
-    Returns a dict of lists, robot first: ``names`` (``robot``, ``human_0``, ...), ``qpos`` and
-    ``qvel`` (addresses of the x then y joint of each agent), ``ctrl`` (their actuators),
+    Returns a dict, robot first: ``names`` (``robot``, ``human_0``, ...), and int arrays
+    ``qpos`` and ``qvel`` (addresses of the x then y joint of each agent), ``ctrl`` (their
+    actuators),
     ``geoms`` and ``sites`` (goal markers); and ``obstacle_bodies`` and ``obstacle_geoms``,
     the static pillars'.
 
@@ -232,4 +233,5 @@ def agent_elements(model) -> dict:
         k = len(out["obstacle_bodies"])
         out["obstacle_bodies"].append(body)
         out["obstacle_geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_geom_{k}"))
-    return out
+    return {key: value if key == "names" else np.array(value, dtype=int)
+            for key, value in out.items()}

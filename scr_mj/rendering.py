@@ -793,7 +793,7 @@ class FrameRenderer:
         self.data = mujoco.MjData(m)
         mujoco.mj_kinematics(m, self.data)
         mujoco.mj_camlight(m, self.data)  # camera poses: `project` works before any frame
-        self._layout = _agent_layout(m)
+        self._layout = arena.agent_elements(m)
         self._canvas = _Canvas(m, self.size, self.size, max_geom=4000)
         flags = self._canvas.scene.flags
         for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG",
@@ -1144,14 +1144,6 @@ class FrameRenderer:
         return self.render_state(
             physics.agent_positions(), physics.agent_velocities(), radii=physics.agent_radii(),
             goals=goals, human_mask=task.human_mask, time=float(physics.time()), title=title)
-
-
-def _agent_layout(model) -> dict:
-    """qpos addresses (robot x, y, human_0 x, y, ...), geoms and goal sites of the agents."""
-    e = arena.agent_elements(model)
-    return dict(qpos=np.array(e["qpos"]), geoms=np.array(e["geoms"]), sites=np.array(e["sites"]),
-                obstacle_bodies=np.array(e["obstacle_bodies"], int),
-                obstacle_geoms=np.array(e["obstacle_geoms"], int))
 
 
 def _check_size(size) -> None:

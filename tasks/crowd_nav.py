@@ -143,12 +143,8 @@ class Physics(mujoco.Physics):
 
     def _build_layout(self):
         e = arena.agent_elements(self.model.ptr)
-        return dict(
-            names=e["names"], num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
-            qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]), geoms=np.array(e["geoms"]),
-            sites=np.array(e["sites"]), obstacle_bodies=np.array(e["obstacle_bodies"], int),
-            obstacle_geoms=np.array(e["obstacle_geoms"], int),
-        )
+        return dict(e, num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
+                    qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]))
 
     # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
     # The hot accessors read the raw MjData (the dm_control wrappers cost ~1 us per access).
