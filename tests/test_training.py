@@ -386,7 +386,8 @@ def test_shipped_weights_say_when_they_are_interim(tmp_path, monkeypatch, capsys
 def test_every_shipped_policy_comes_with_its_record():
     """Each folder of scr_mj/pretrained holds weights that load under its name, the run's
     config (full schedule, dynamic physics), a final status agreeing with the training log, and
-    a 500-scene test evaluation of exactly these weights recording that config."""
+    a 500-scene test evaluation of exactly these weights recording that config. Weights from
+    an earlier checkpoint of the run say which episode and how it was chosen."""
     import csv
     import json
 
@@ -406,6 +407,9 @@ def test_every_shipped_policy_comes_with_its_record():
             rl_rows = sum(row["stage"] == "rl" for row in csv.DictReader(f))
         assert status["final"] is True and status["rl_episodes_done"] == rl_rows == \
             config["episodes"] == status["rl_episodes_scheduled"], name
+        if "weights_rl_episode" in status:  # an earlier checkpoint of the run, chosen by validation
+            assert 0 < status["weights_rl_episode"] < rl_rows, name
+            assert "validation" in status["weights_selected_by"], name
         (evaluation,) = folder.glob("eval_test500_dynamic_*.json")
         result = json.loads(evaluation.read_text())
         assert result["episodes"] == 500 and result["config"]["task_kwargs"]["phase"] == "test"
