@@ -249,6 +249,11 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     TrainConfig(policy="sarl", episodes=7).save(shipped["sarl"].parent / "config.json")
     pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
     assert json.loads(result.read_text())["config"]["training"]["episodes"] == 7
+    # Declared an earlier checkpoint of that run: evaluated again, recording the episode.
+    (shipped["sarl"].parent / "status.json").write_text(json.dumps(
+        {"final": True, "weights_rl_episode": 5, "weights_selected_by": "validation"}))
+    pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False)
+    assert json.loads(result.read_text())["config"]["weights_rl_episode"] == 5
 
 
 @pytest.mark.parametrize("flag, visible", [([], False), (["--visible"], True)])
@@ -278,6 +283,10 @@ def test_cli_evaluate_records_the_training_settings_of_the_weights(tmp_path):
     assert main([*args, *weights, "--out", str(tmp_path / "a.json")]) == 0
     config = json.loads((tmp_path / "a.json").read_text())["config"]
     assert config["training"]["episodes"] == 7 and len(config["weights_sha256"]) == 64
+    assert "weights_rl_episode" not in config  # the run's final weights
+    (run / "status.json").write_text(json.dumps({"final": True, "weights_rl_episode": 3}))
+    assert main([*args, *weights, "--out", str(tmp_path / "a.json")]) == 0
+    assert json.loads((tmp_path / "a.json").read_text())["config"]["weights_rl_episode"] == 3
     assert main([*args, "--out", str(tmp_path / "b.json")]) == 0  # the shipped weights
     config = json.loads((tmp_path / "b.json").read_text())["config"]
     assert config["weights"].endswith("pretrained/sarl/policy.pt")

@@ -415,6 +415,7 @@ def test_every_shipped_policy_comes_with_its_record():
         assert result["episodes"] == 500 and result["config"]["task_kwargs"]["phase"] == "test"
         assert result["config"]["weights_sha256"] == file_sha256(folder / "policy.pt"), name
         assert result["config"]["training"] == config, name
+        assert result["config"].get("weights_rl_episode") == status.get("weights_rl_episode")
 
 
 def test_each_validation_keeps_the_weights_it_validated(tmp_path):

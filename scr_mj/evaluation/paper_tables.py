@@ -51,8 +51,8 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
         if path.is_file():  # done before, with these weights and their record: kept
             result = report.load_result(path)
             if result["episodes"] == episodes and all(
-                    result["config"].get(key) == provenance[key]
-                    for key in ("weights_sha256", "training")):
+                    result["config"].get(key) == provenance.get(key)
+                    for key in ("weights_sha256", "training", "weights_rl_episode")):
                 done[name, setting] = result
                 continue
         policy = make_policy(name)

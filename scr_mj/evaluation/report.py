@@ -30,24 +30,32 @@ def weights_provenance(weights) -> dict:
     package for shipped weights, e.g. ``scr_mj/pretrained/sarl/policy.pt``), SHA-256 and the
     settings that trained them (``training``: the run's ``config.json`` in the weights' folder,
     as `scr-mj train` and the shipped weights have it; None without one). The training
-    settings name the variant (e.g. SCR's blend and schedule) a result belongs to."""
+    settings name the variant (e.g. SCR's blend and schedule) a result belongs to. Weights
+    that are an earlier checkpoint of their run (a ``status.json`` beside them with
+    ``weights_rl_episode``) also record that episode."""
     if weights is None:
         return {"weights": None, "weights_sha256": None, "training": None}
     path = Path(weights)
-    training = None
     package = Path(scr_mj.__file__).resolve().parent
     shown = str(path)
     if path.resolve().is_relative_to(package):  # shipped weights: named inside the package
         shown = str(Path("scr_mj") / path.resolve().relative_to(package))
-    beside = path.parent / "config.json"
-    if beside.is_file():
-        try:
-            data = json.loads(beside.read_text())
-        except (OSError, ValueError):
-            data = None
-        if isinstance(data, dict) and "policy" in data and "episodes" in data:
-            training = data
-    return {"weights": shown, "weights_sha256": file_sha256(path), "training": training}
+    data = _json_dict(path.parent / "config.json")
+    training = data if "policy" in data and "episodes" in data else None
+    provenance = {"weights": shown, "weights_sha256": file_sha256(path), "training": training}
+    episode = _json_dict(path.parent / "status.json").get("weights_rl_episode")
+    if episode is not None:
+        provenance["weights_rl_episode"] = episode
+    return provenance
+
+
+def _json_dict(path: Path) -> dict:
+    """A JSON object file's contents; {} when it is missing or not a JSON object."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 def _clean(value):
