@@ -314,3 +314,17 @@ def test_results_count_the_collisions_with_obstacles():
     assert result["per_episode"][1]["obstacle_clearance"] > 0.3  # ORCA's 0.32 m
     plain = run_episode(load("circle_crossing"), make_policy("orca"), case=0, human_time=False)
     assert report.build_result([plain], {})["per_episode"][0]["obstacle_clearance"] is None
+
+
+def test_readme_tables_are_those_of_the_results_files():
+    """Every result row the README copies from results/paper_tables.md is there verbatim, so a
+    regenerated table cannot leave a stale copy in the README."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    tables = (root / "results" / "paper_tables.md").read_text()
+    readme = (root / "README.md").read_text()
+    copied = [line for line in readme.splitlines()
+              if line.startswith("| ") and "(dynamic, " in line]
+    assert len(copied) >= 4
+    assert [line for line in copied if line not in tables] == []
