@@ -138,6 +138,23 @@ def test_cli_evaluate_writes_json_and_markdown(tmp_path, capsys):
     # compare reads it back.
     assert main(["compare", str(out), str(out)]) == 0
     assert "paper: ORCA" in capsys.readouterr().out  # the paper row beside ours
+    # --paired: per-scene differences over the shared successes.
+    smoother = dict(result, per_episode=[dict(row, jerk=row["jerk"] - 0.5)
+                                         for row in result["per_episode"]])
+    (tmp_path / "b.json").write_text(json.dumps(smoother))
+    assert main(["compare", "--paired", str(tmp_path / "b.json"), str(out)]) == 0
+    rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:]
+            for line in capsys.readouterr().out.splitlines() if line.startswith("| ")}
+    shared = str(sum(row["outcome"] == "success" for row in result["per_episode"]))
+    assert rows["jerk"][0] == "-0.500" and rows["jerk"][3] == shared
+    assert rows["nav_time"][0] == "+0.00" and rows["human_time"][2] == "1.000"
+    elsewhere = dict(result, per_episode=[dict(row, case=row["case"] + 100)
+                                          for row in result["per_episode"]])
+    (tmp_path / "c.json").write_text(json.dumps(elsewhere))
+    assert main(["compare", "--paired", str(tmp_path / "c.json"), str(out)]) == 2
+    assert "share no case" in capsys.readouterr().err
+    assert main(["compare", "--paired", str(out)]) == 2
+    assert "exactly two result files, got 1" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

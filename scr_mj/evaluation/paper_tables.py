@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from scr_mj import atomic
-from scr_mj.evaluation import metrics, report, run_episodes
+from scr_mj.evaluation import report, run_episodes
 from scr_mj.policies import make_policy, needs_weights
 from scr_mj.policies.value import pretrained_path
 
@@ -97,16 +97,13 @@ CLAIM_FIGURES = (("human_time", "humans reach their goals sooner"),
 
 def _claim(scr: dict, sarl: dict) -> list[str]:
     """Markdown lines testing the paper's claim on the same scenes (paired)."""
-    lines = ["**The paper's claim, SCR against SARL on the same scenes** (robot visible; "
-             "scenes both succeeded in; difference SCR - SARL, 95% bootstrap interval, "
-             "sign-flip permutation p-value)", "",
-             "| figure | SCR - SARL | 95% CI | p | scenes | SCR lower in | claim |",
-             "|---|---|---|---|---|---|---|"]
-    for field, meaning in CLAIM_FIGURES:
-        d = metrics.paired_difference(scr["per_episode"], sarl["per_episode"], field)
+    meanings = dict(CLAIM_FIGURES)
+
+    def verdict(field, d):
         holds = d["n"] > 0 and d["ci95"][1] < 0
-        verdict = f"holds ({meaning})" if holds else "not shown"
-        lines.append(f"| {field} | {d['mean']:+.3f} | [{d['ci95'][0]:+.3f}, "
-                     f"{d['ci95'][1]:+.3f}] | {d['p_value']:.3f} | {d['n']} | "
-                     f"{d['a_lower']:.0%} | {verdict} |")
-    return lines
+        return f"holds ({meanings[field]})" if holds else "not shown"
+
+    return ["**The paper's claim, SCR against SARL on the same scenes** (robot visible; "
+            "scenes both succeeded in; difference SCR - SARL, 95% bootstrap interval, "
+            "sign-flip permutation p-value)", "",
+            *report.paired_markdown(scr, sarl, tuple(meanings), verdict, ("SCR", "SARL"))]

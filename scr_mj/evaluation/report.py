@@ -183,3 +183,40 @@ def markdown_tables(results: list[dict], with_paper: bool = True) -> str:
     lines.append(f"Episodes per row: {', '.join(map(str, episodes))}; time limit 25 s "
                  "(CrowdNav's effective limit was 24 s). Brackets: 95% confidence intervals.")
     return "\n".join(lines) + "\n"
+
+
+#: Per-episode figures a paired comparison reports, with their digits.
+PAIRED_FIGURES = {"nav_time": 2, "travel_distance": 2, "human_time": 3,
+                  "separation_distance": 3, "jerk": 3, "return": 4}
+
+
+def paired_markdown(a: dict, b: dict, fields=tuple(PAIRED_FIGURES), verdict=None,
+                    names: tuple[str, str] | None = None) -> list[str]:
+    """Markdown table of the paired differences a - b (`metrics.paired_difference`) of two
+    results evaluated on the same cases: for each field its mean over the scenes both
+    succeeded in, 95% bootstrap interval, sign-flip p-value, scene count and the share of
+    scenes where a is lower. `verdict(field, difference)`, if given, fills a last column."""
+    name_a, name_b = names or (row_label(a), row_label(b))
+    unknown = [f for f in fields if f not in PAIRED_FIGURES]
+    if unknown:
+        raise ValueError(f"unknown paired figure(s) {unknown}; known: {list(PAIRED_FIGURES)}")
+    head = f"| figure | {name_a} - {name_b} | 95% CI | p | scenes | {name_a} lower in |"
+    rule = "|---|---|---|---|---|---|"
+    if verdict is not None:
+        head, rule = head + " claim |", rule + "---|"
+    lines = [head, rule]
+    for field in fields:
+        d = metrics.paired_difference(a["per_episode"], b["per_episode"], field)
+        digits = PAIRED_FIGURES[field]
+        if d["n"] == 0:
+            cells = ["-", "-", "-", "0", "-"]
+        else:
+            p_value = f"{d['p_value']:.3f}" if d["p_value"] >= 0.001 else "< 0.001"
+            cells = [f"{d['mean']:+.{digits}f}",
+                     f"[{d['ci95'][0]:+.{digits}f}, {d['ci95'][1]:+.{digits}f}]",
+                     p_value, str(d["n"]), f"{d['a_lower']:.0%}"]
+        if verdict is not None:
+            cells.append(verdict(field, d))
+        lines.append(f"| {field} | " + " | ".join(cells) + " |")
+    return lines
+
