@@ -219,4 +219,3 @@ def paired_markdown(a: dict, b: dict, fields=tuple(PAIRED_FIGURES), verdict=None
             cells.append(verdict(field, d))
         lines.append(f"| {field} | " + " | ".join(cells) + " |")
     return lines
-
