@@ -136,7 +136,7 @@ def cmd_compare(args) -> int:
                              "a paired comparison needs the same scenes")
         print(f"**Paired, on the scenes both succeeded in** (A = {args.results[0]}, "
               f"B = {args.results[1]}; difference A - B)\n")
-        print("\n".join(report.paired_markdown(a, b, names=("A", "B"))))
+        print("\n".join(report.paired_markdown(a, b)))
     return 0
 
 

@@ -155,8 +155,6 @@ def test_cli_evaluate_writes_json_and_markdown(tmp_path, capsys):
     assert "share no case" in capsys.readouterr().err
     assert main(["compare", "--paired", str(out)]) == 2
     assert "exactly two result files, got 1" in capsys.readouterr().err
-    from scr_mj.evaluation import report
-
     with pytest.raises(ValueError, match=r"unknown paired figure\(s\) \['speed'\]"):
         report.paired_markdown(result, result, ("jerk", "speed"))
 

@@ -191,12 +191,12 @@ PAIRED_FIGURES = {"nav_time": 2, "travel_distance": 2, "human_time": 3,
 
 
 def paired_markdown(a: dict, b: dict, fields=tuple(PAIRED_FIGURES), verdict=None,
-                    names: tuple[str, str] | None = None) -> list[str]:
+                    names: tuple[str, str] = ("A", "B")) -> list[str]:
     """Markdown table of the paired differences a - b (`metrics.paired_difference`) of two
     results evaluated on the same cases: for each field its mean over the scenes both
     succeeded in, 95% bootstrap interval, sign-flip p-value, scene count and the share of
     scenes where a is lower. `verdict(field, difference)`, if given, fills a last column."""
-    name_a, name_b = names or (row_label(a), row_label(b))
+    name_a, name_b = names
     unknown = [f for f in fields if f not in PAIRED_FIGURES]
     if unknown:
         raise ValueError(f"unknown paired figure(s) {unknown}; known: {list(PAIRED_FIGURES)}")
