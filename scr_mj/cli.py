@@ -264,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train", help=cmd_train.__doc__)
     train.add_argument("--policy", required=True,
-                       choices=("cadrl", "lstm_rl", "sarl", "ib", "scr"))
+                       choices=("cadrl", "lstm_rl", "sarl", "sarl_om", "ib", "scr"))
     train.add_argument("--out", required=True, help="run folder (checkpoints, logs, weights)")
     train.add_argument("--seed", type=int)
     train.add_argument("--config", help="TOML or JSON file of TrainConfig settings")

@@ -247,7 +247,7 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     from scr_mj.policies.value import ValueConfig, ValuePolicy
     from scr_mj.training.config import TrainConfig
 
-    shipped = {name: tmp_path / "w" / name / "policy.pt" for name in ("sarl", "scr")}
+    shipped = {name: tmp_path / "w" / name / "policy.pt" for name in ("sarl", "sarl_om", "scr")}
     fake = lambda name: shipped.get(name, tmp_path / "none" / name)  # noqa: E731
     monkeypatch.setattr(pt, "pretrained_path", fake)
     monkeypatch.setattr(value, "pretrained_path", fake)
@@ -255,9 +255,12 @@ def test_paper_tables_evaluate_new_shipped_weights_again(tmp_path, monkeypatch):
     for path in shipped.values():
         path.parent.mkdir(parents=True)
     ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])
+    ValuePolicy("sarl_om", ValueConfig("sarl", with_om=True)).save(shipped["sarl_om"])
     ScrPolicy("scr", ValueConfig("sarl", with_om=True)).save(shipped["scr"])
     text = pt.paper_tables(tmp_path, episodes=2, workers=1, progress=False).read_text()
-    assert "The paper's claim, SCR against SARL" in text and "| jerk |" in text
+    assert "The paper's claim, SCR against SARL on" in text and "| jerk |" in text
+    assert "SCR against SARL with maps on" in text and "| SCR - SARL with maps |" in text
+    assert "sarl_om (dynamic, visible)" in text.split("**Table 2**")[1]
     result = tmp_path / "sarl_dynamic_visible.json"
     first = json.loads(result.read_text())["config"]["weights_sha256"]
     ValuePolicy("sarl", ValueConfig("sarl")).save(shipped["sarl"])  # new weights

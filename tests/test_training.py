@@ -273,6 +273,17 @@ def test_saved_policy_round_trips(tmp_path):
     torch.testing.assert_close(loaded.net(x, m), policy.net(x, m))
 
 
+def test_every_value_policy_trains_from_the_cli_and_sarl_om_reads_the_maps():
+    from scr_mj import cli
+    from scr_mj.policies.value import VALUE_POLICIES
+
+    (train,) = [a for a in cli.build_parser()._subparsers._group_actions[0].choices["train"]
+                ._actions if a.dest == "policy"]
+    assert set(train.choices) == set(VALUE_POLICIES)
+    assert VALUE_POLICIES["sarl_om"] == VALUE_POLICIES["scr"]  # SCR's network, no empowerment
+    assert VALUE_POLICIES["sarl_om"].input_dim == 61 and VALUE_POLICIES["sarl"].input_dim == 13
+
+
 def test_bad_training_settings_are_named():
     with pytest.raises(ValueError, match="policy"):
         TrainConfig(policy="dqn")

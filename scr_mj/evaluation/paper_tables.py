@@ -2,13 +2,14 @@
 
 The paper's Table 1 mixes settings (SPEC 14): its ORCA and SCR rows correspond to humans that
 see the robot, its CADRL, LSTM-RL and SARL rows to CrowdNav's invisible-robot setting. So every
-policy is evaluated in both settings, and each paper row is printed beside the setting it
-corresponds to. Table 2 compares IB (SARL trained and tested with the robot invisible; also
-SARL trained visible and tested invisible, the other reading of the paper's IB) with SARL and
-SCR (robot visible). Result JSON files go next to the Markdown, one per run, so a
-rerun after an interruption skips the runs already done (with the same weights and training
-record: new shipped weights, or a result written before results recorded the training, are
-evaluated again).
+Table 1 policy is evaluated in both settings, and each paper row is printed beside the setting
+it corresponds to. Table 2 compares IB (SARL trained and tested with the robot invisible; also
+SARL trained visible and tested invisible, the other reading of the paper's IB) with SARL,
+SARL reading the occupancy maps as the SCR code's SARL does (`sarl_om`: SCR without the
+empowerment) and SCR (robot visible); the paper's claim is tested against both SARLs. Result
+JSON files go next to the Markdown, one per run, so a rerun after an interruption skips the
+runs already done (with the same weights and training record: new shipped weights, or a
+result written before results recorded the training, are evaluated again).
 """
 
 from __future__ import annotations
@@ -22,9 +23,12 @@ from scr_mj.policies.value import pretrained_path
 
 TABLE1_POLICIES = ("orca", "cadrl", "lstm_rl", "sarl", "scr")
 #: Table 2's rows: IB, then SARL (trained visible) also tested with the robot invisible, the
-#: other reading of the paper's ambiguous IB (SPEC 14), then SARL and SCR as trained.
+#: other reading of the paper's ambiguous IB (SPEC 14), then SARL, SARL with the maps and SCR
+#: as trained.
 TABLE2_RUNS = (("ib", "invisible"), ("sarl", "invisible"), ("sarl", "visible"),
-               ("scr", "visible"))
+               ("sarl_om", "visible"), ("scr", "visible"))
+#: The SARLs SCR's claim is tested against: (policy, its name in the claim's heading).
+CLAIM_BASELINES = (("sarl", "SARL"), ("sarl_om", "SARL with maps"))
 SETTINGS = {"visible": True, "invisible": False}
 
 
@@ -83,8 +87,9 @@ def _markdown(done: dict, missing: list, episodes: int, dynamics: str) -> str:
     lines.append("")
     if table2:
         lines.append("**Table 2**" + report.markdown_tables(table2).split("**Table 2**")[1])
-    if ("scr", "visible") in done and ("sarl", "visible") in done:
-        lines += ["", *_claim(done["scr", "visible"], done["sarl", "visible"])]
+    for baseline, label in CLAIM_BASELINES:
+        if ("scr", "visible") in done and (baseline, "visible") in done:
+            lines += ["", *_claim(done["scr", "visible"], done[baseline, "visible"], label)]
     if missing:
         lines.append(f"Not shipped yet (no weights in scr_mj/pretrained): {', '.join(missing)}.")
     return "\n".join(lines) + "\n"
@@ -95,15 +100,16 @@ CLAIM_FIGURES = (("human_time", "humans reach their goals sooner"),
                  ("jerk", "the robot moves more smoothly"))
 
 
-def _claim(scr: dict, sarl: dict) -> list[str]:
-    """Markdown lines testing the paper's claim on the same scenes (paired)."""
+def _claim(scr: dict, sarl: dict, label: str = "SARL") -> list[str]:
+    """Markdown lines testing the paper's claim against one SARL (`label`) on the same scenes
+    (paired)."""
     meanings = dict(CLAIM_FIGURES)
 
     def verdict(field, d):
         holds = d["n"] > 0 and d["ci95"][1] < 0
         return f"holds ({meanings[field]})" if holds else "not shown"
 
-    return ["**The paper's claim, SCR against SARL on the same scenes** (robot visible; "
-            "scenes both succeeded in; difference SCR - SARL, 95% bootstrap interval, "
+    return [f"**The paper's claim, SCR against {label} on the same scenes** (robot visible; "
+            f"scenes both succeeded in; difference SCR - {label}, 95% bootstrap interval, "
             "sign-flip permutation p-value)", "",
-            *report.paired_markdown(scr, sarl, tuple(meanings), verdict, ("SCR", "SARL"))]
+            *report.paired_markdown(scr, sarl, tuple(meanings), verdict, ("SCR", label))]

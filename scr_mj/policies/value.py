@@ -73,6 +73,9 @@ VALUE_POLICIES = {
     "lstm_rl": ValueConfig("lstm_rl"),
     "sarl": ValueConfig("sarl"),
     "ib": ValueConfig("sarl"),  # SARL trained and tested with the robot invisible
+    # SARL as the SCR code configures it (reading the occupancy maps): SCR without the
+    # empowerment, so the control that separates the maps' effect from the empowerment's.
+    "sarl_om": ValueConfig("sarl", with_om=True),
     "scr": ValueConfig("sarl", with_om=True),  # + empowerment networks (policies/scr.py)
 }
 #: Policies trained (and so, by default, tested) with the robot invisible to the humans.

@@ -27,7 +27,7 @@ class TrainConfig:
     """Everything a training run depends on; saved as ``config.json`` in the run folder.
 
     Attributes:
-        policy: registry name of the policy trained: cadrl, lstm_rl, sarl, ib or scr.
+        policy: registry name of the policy trained: cadrl, lstm_rl, sarl, sarl_om, ib or scr.
         seed: the one seed of python, numpy and torch (exploration draws from its own
             generator seeded from it).
         task: scene rule of the training task.
@@ -36,7 +36,8 @@ class TrainConfig:
         robot_visible: whether humans see the robot (None: the policy's default, False for ib).
         dynamics: physics mode of the training task (dynamic or kinematic).
         reward: reward preset.
-        with_om: SARL with occupancy maps (61 inputs) instead of the 13-feature rows.
+        with_om: SARL with occupancy maps (61 inputs) instead of the 13-feature rows (sarl_om
+            and scr always read them).
         il_episodes: ORCA demonstration episodes (CrowdNav: 3000).
         il_epochs: imitation epochs over the demonstrations.
         il_lr: imitation learning rate (SGD, momentum 0.9).
