@@ -87,9 +87,10 @@ def _markdown(done: dict, missing: list, episodes: int, dynamics: str) -> str:
     lines.append("")
     if table2:
         lines.append("**Table 2**" + report.markdown_tables(table2).split("**Table 2**")[1])
+    scr = done.get(("scr", "visible"))
     for baseline, label in CLAIM_BASELINES:
-        if ("scr", "visible") in done and (baseline, "visible") in done:
-            lines += ["", *_claim(done["scr", "visible"], done[baseline, "visible"], label)]
+        if scr is not None and (baseline, "visible") in done:
+            lines += ["", *_claim(scr, done[baseline, "visible"], label)]
     if missing:
         lines.append(f"Not shipped yet (no weights in scr_mj/pretrained): {', '.join(missing)}.")
     return "\n".join(lines) + "\n"
@@ -100,9 +101,9 @@ CLAIM_FIGURES = (("human_time", "humans reach their goals sooner"),
                  ("jerk", "the robot moves more smoothly"))
 
 
-def _claim(scr: dict, sarl: dict, label: str = "SARL") -> list[str]:
-    """Markdown lines testing the paper's claim against one SARL (`label`) on the same scenes
-    (paired)."""
+def _claim(scr: dict, baseline: dict, label: str) -> list[str]:
+    """Markdown lines testing the paper's claim against one SARL (`baseline`, named `label`)
+    on the same scenes (paired)."""
     meanings = dict(CLAIM_FIGURES)
 
     def verdict(field, d):
@@ -112,4 +113,4 @@ def _claim(scr: dict, sarl: dict, label: str = "SARL") -> list[str]:
     return [f"**The paper's claim, SCR against {label} on the same scenes** (robot visible; "
             f"scenes both succeeded in; difference SCR - {label}, 95% bootstrap interval, "
             "sign-flip permutation p-value)", "",
-            *report.paired_markdown(scr, sarl, tuple(meanings), verdict, ("SCR", label))]
+            *report.paired_markdown(scr, baseline, tuple(meanings), verdict, ("SCR", label))]
