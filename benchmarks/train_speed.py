@@ -7,9 +7,12 @@ torch's FlopCounterMode) beside the GFLOP/s of a large matrix product in the sam
 the projected time of the full default schedule (3000 demonstrations, 50 imitation epochs on
 the replay memory they fill, 10,000 RL episodes, with a validation every 1000 episodes and a
 checkpoint every 250). Row ``scr_fast`` is SCR's faster schedule (`SCHEDULES`); its RL episode
-includes the amortised recomputation of the snapshot bonus of a full replay memory.
+includes the amortised recomputation of the snapshot bonus of a full replay memory. Row
+``scr_bf16`` is the SCR code's schedule with the empowerment networks' matrix products in
+bfloat16; the large product's bfloat16 rate is printed beside the float32 one for it.
 
-    python benchmarks/train_speed.py [--policies sarl,cadrl,lstm_rl,scr,scr_fast] [--episodes 30]
+    python benchmarks/train_speed.py [--policies sarl,cadrl,lstm_rl,scr,scr_fast,scr_bf16]
+                                     [--episodes 30]
 """
 
 from __future__ import annotations
@@ -28,9 +31,10 @@ from scr_mj.training.memory import RAW_FIELDS, ReplayMemory
 from scr_mj.training.run import TrainingRun, transitions
 
 
-def matmul_gflops(threads: int, n: int = 2048, reps: int = 10) -> float:
+def matmul_gflops(threads: int, n: int = 2048, reps: int = 10,
+                  dtype: torch.dtype = torch.float32) -> float:
     torch.set_num_threads(threads)
-    a, b = torch.randn(n, n), torch.randn(n, n)
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     a @ b
     start = time.perf_counter()
     for _ in range(reps):
@@ -58,7 +62,8 @@ def fill_memory(memory: ReplayMemory) -> None:
 
 #: Benchmark rows: name -> (policy, training settings).
 ROWS = {"sarl": ("sarl", {}), "cadrl": ("cadrl", {}), "lstm_rl": ("lstm_rl", {}),
-        "scr": ("scr", {}), "scr_fast": ("scr", SCHEDULES["scr_fast"])}
+        "scr": ("scr", {}), "scr_fast": ("scr", SCHEDULES["scr_fast"]),
+        "scr_bf16": ("scr", SCHEDULES["scr_bf16"])}
 
 
 def snapshot_refresh_per_episode(run: TrainingRun) -> float:
@@ -140,27 +145,30 @@ def measure(row: str, episodes: int, threads: int, demos: int) -> dict:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policies", default="sarl,cadrl,lstm_rl,scr,scr_fast",
-                        help=f"rows among {','.join(ROWS)} (scr_fast: SCR's faster schedule)")
+    parser.add_argument("--policies", default=",".join(ROWS),
+                        help=f"rows among {','.join(ROWS)} (scr_fast: SCR's faster schedule; "
+                             "scr_bf16: SCR's schedule, empowerment products in bfloat16)")
     parser.add_argument("--episodes", type=int, default=30, help="RL episodes measured")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: "
                         "the training default, TrainConfig.torch_threads)")
     parser.add_argument("--demos", type=int, default=300, help="demonstrations measured "
                         "(enough to amortise the worker processes' start)")
     args = parser.parse_args()
-    threads = args.threads or TrainConfig().torch_threads
-    peak1, peak2 = matmul_gflops(1), matmul_gflops(2)
-    print(f"matrix product 2048^2: {peak1:.1f} GFLOP/s on 1 thread, {peak2:.1f} on 2")
-    print(f"torch threads for training: {threads}")
-    print(f"{'policy':<8} {'decision':>9} {'RL episode':>11} {'steps':>6} {'batch':>8} "
-          f"{'GFLOP/batch':>12} {'GFLOP/s':>8} {'full schedule':>14}")
     rows = args.policies.split(",")
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         parser.error(f"unknown row(s) {unknown}; choose from {','.join(ROWS)}")
+    threads = args.threads or TrainConfig().torch_threads
+    peak1, peak2 = matmul_gflops(1), matmul_gflops(2)
+    print(f"matrix product 2048^2: {peak1:.1f} GFLOP/s on 1 thread, {peak2:.1f} on 2")
+    bf1, bf2 = (matmul_gflops(t, dtype=torch.bfloat16) for t in (1, 2))
+    print(f"matrix product 2048^2 in bfloat16: {bf1:.1f} GFLOP/s on 1 thread, {bf2:.1f} on 2")
+    print(f"torch threads for training: {threads}")
+    print(f"{'policy':<9} {'decision':>9} {'RL episode':>11} {'steps':>6} {'batch':>8} "
+          f"{'GFLOP/batch':>12} {'GFLOP/s':>8} {'full schedule':>14}")
     for policy in rows:
         r = measure(policy, args.episodes, threads, args.demos)
-        print(f"{policy:<8} {r['decision_ms']:>7.2f}ms {r['episode_s']:>10.3f}s "
+        print(f"{policy:<9} {r['decision_ms']:>7.2f}ms {r['episode_s']:>10.3f}s "
               f"{r['steps']:>6.1f} {r['batch_ms']:>6.2f}ms {r['gflop']:>12.3f} "
               f"{r['gflops']:>8.1f} {r['full_min']:>11.0f} min")
     print("targets: SARL decision <= 2 ms, RL episode <= 0.4 s, full schedule <= 75 min; "

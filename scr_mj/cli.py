@@ -269,8 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int)
     train.add_argument("--config", help="TOML or JSON file of TrainConfig settings")
     train.add_argument("--schedule", default="default",
-                       help="named settings under the config file's: default (the paper's) "
-                            "or scr_fast (SCR's faster schedule)")
+                       help="named settings under the config file's: default (the paper's), "
+                            "scr_fast (SCR's faster schedule) or scr_bf16 (SCR's schedule, "
+                            "empowerment products in bfloat16)")
     train.add_argument("--il-episodes", type=int, help="ORCA demonstration episodes")
     train.add_argument("--il-epochs", type=int, help="imitation epochs")
     train.add_argument("--episodes", type=int, help="RL training episodes")

@@ -50,6 +50,13 @@ whose next grid is its grid now whatever it tries; the truth for the latter is 0
   humans still get 0.3-1.3 nats (any residual u-dependence of a deterministic prediction is
   decodable), with the Gaussian one they get 0.0 (+-0.03) and free ones 0.3-1.3 (test and
   full sizes, 400 Adam steps): the ``scr_mj`` preset.
+
+Precision: `EmpowermentLearner` can run the matrix products of its training passes in
+bfloat16 (``precision="bfloat16"``, `torch.autocast`): the weights, their gradients and the
+optimisers stay float32, and every output layer's result is cast back to float32 before its
+tanh or softplus, so the densities, the estimate and the losses are float32 arithmetic on
+bfloat16-rounded activations. On CPUs with AMX or AVX512-BF16 that makes the products several
+times faster; elsewhere bfloat16 products are emulated and slower.
 """
 
 from __future__ import annotations
@@ -68,6 +75,7 @@ from scr_mj.optim import FlatSGD
 GRID_DIM = state.OM_FEATURES  # 48
 ACTION_DIM = 2
 TRANSITIONS = ("deterministic", "gaussian")
+PRECISIONS = ("float32", "bfloat16")
 OPTIMIZERS = ("sgd", "adam")
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -221,7 +229,8 @@ class Source(nn.Module):
 
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = torch.relu(self.fc(z))
-        return torch.tanh(self.mu(h)), F.softplus(self.sigma(h)) + self.sigma_eps
+        return (torch.tanh(self.mu(h).float()),
+                F.softplus(self.sigma(h).float()) + self.sigma_eps)
 
 
 class Planning(nn.Module):
@@ -243,7 +252,8 @@ class Planning(nn.Module):
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         h = torch.cat([torch.relu(self.fc_z(z)), torch.relu(self.fc_next(z_next))], dim=-1)
         h = torch.relu(self.fc2(torch.relu(self.fc1(h))))
-        return torch.tanh(self.mu(h)), F.softplus(self.sigma(h)) + self.sigma_eps
+        return (torch.tanh(self.mu(h).float()),
+                F.softplus(self.sigma(h).float()) + self.sigma_eps)
 
 
 class Transition(nn.Module):
@@ -278,10 +288,10 @@ class Transition(nn.Module):
                        torch.relu(_linear(self.fc_z, z, frozen))], dim=-1)
         for layer in self.trunk:
             h = torch.relu(_linear(layer, h, frozen))
-        mean = torch.tanh(_linear(self.mu, h, frozen))
+        mean = torch.tanh(_linear(self.mu, h, frozen).float())
         if self.sigma is None:
             return mean, None
-        return mean, F.softplus(_linear(self.sigma, h, frozen)) + self.sigma_eps
+        return mean, F.softplus(_linear(self.sigma, h, frozen).float()) + self.sigma_eps
 
 
 def masked_mean(x: torch.Tensor, valid: torch.Tensor | None) -> torch.Tensor:
@@ -354,6 +364,14 @@ class EmpowermentNetworks(nn.Module):
 
 
 # -- learner --------------------------------------------------------------------------------
+def matmul_precision(name: str):
+    """The context the training passes run in: float32 as written, or (``bfloat16``) an
+    autocast region whose matrix products take bfloat16 inputs (see the module docstring)."""
+    if name not in PRECISIONS:
+        raise ValueError(f"empowerment precision must be one of {PRECISIONS}, got {name!r}")
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=name == "bfloat16")
+
+
 def _optimizer(config: EmpowermentConfig, params, lr: float) -> torch.optim.Optimizer:
     if config.optimizer == "adam":
         return torch.optim.Adam(params, lr=lr, foreach=True)
@@ -372,11 +390,15 @@ class EmpowermentLearner:
     Args:
         config: sizes, transition kind and optimisers.
         nets: existing networks (default: new ones from `config`).
+        precision: arithmetic of the training passes' matrix products, one of `PRECISIONS`
+            (see the module docstring); a training setting, not part of the networks.
     """
 
     def __init__(self, config: EmpowermentConfig = EmpowermentConfig(),
-                 nets: EmpowermentNetworks | None = None):
+                 nets: EmpowermentNetworks | None = None, precision: str = "float32"):
         self.config = config
+        matmul_precision(precision)  # checks the name
+        self.precision = precision
         self.nets = nets if nets is not None else EmpowermentNetworks(config)
         if self.nets.config != config:
             raise ValueError("the networks were built for another empowerment config")
@@ -385,6 +407,10 @@ class EmpowermentLearner:
         self.mi_optimizer = _optimizer(config, self.mi_params, config.lr_source)
         self.transition_optimizer = _optimizer(config, self.transition_params,
                                                config.lr_transition)
+
+    def passes(self):
+        """The context of the networks' passes in training (`matmul_precision`)."""
+        return matmul_precision(self.precision)
 
     def _finish(self, params, optimizer) -> float:
         norm = nn.utils.clip_grad_norm_(params, self.config.clip, foreach=True)
@@ -407,9 +433,10 @@ class EmpowermentLearner:
         """
         z, u, z_next = _as_tensor(z), _as_tensor(u), _as_tensor(z_next)
         valid = None if valid is None else _as_tensor(valid, torch.bool)
-        estimate = self.nets.empowerment(z)
-        mi = masked_mean(estimate, valid)
-        transition = self.nets.transition_loss(z, u, z_next, valid)
+        with self.passes():
+            estimate = self.nets.empowerment(z)
+            mi = masked_mean(estimate, valid)
+            transition = self.nets.transition_loss(z, u, z_next, valid)
         self.mi_optimizer.zero_grad(set_to_none=True)
         self.transition_optimizer.zero_grad(set_to_none=True)
         (transition - mi).backward()  # disjoint parameters: both steps' exact gradients
@@ -423,8 +450,9 @@ class EmpowermentLearner:
         """Only the MI step (source + planning); keys ``mi``, ``estimate``, ``mi_grad_norm``."""
         z = _as_tensor(z)
         valid = None if valid is None else _as_tensor(valid, torch.bool)
-        estimate = self.nets.empowerment(z)
-        mi = masked_mean(estimate, valid)
+        with self.passes():
+            estimate = self.nets.empowerment(z)
+            mi = masked_mean(estimate, valid)
         self.mi_optimizer.zero_grad(set_to_none=True)
         (-mi).backward()
         return {"mi": float(mi.detach()), "estimate": estimate.detach(),
@@ -434,7 +462,8 @@ class EmpowermentLearner:
         """Only the transition regression; keys ``transition``, ``transition_grad_norm``."""
         z, u, z_next = _as_tensor(z), _as_tensor(u), _as_tensor(z_next)
         valid = None if valid is None else _as_tensor(valid, torch.bool)
-        loss = self.nets.transition_loss(z, u, z_next, valid)
+        with self.passes():
+            loss = self.nets.transition_loss(z, u, z_next, valid)
         self.transition_optimizer.zero_grad(set_to_none=True)
         loss.backward()
         return {"transition": float(loss.detach()),

@@ -7,10 +7,12 @@ import io
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from torch.distributions import Normal
 
 from scr_mj import empowerment as emp
 from scr_mj.empowerment import (
+    PRECISIONS,
     EmpowermentConfig,
     EmpowermentLearner,
     EmpowermentNetworks,
@@ -163,6 +165,35 @@ def test_gradient_norm_is_clipped_at_0_5(group):
     moved = torch.cat([(p.detach() - b).flatten() for p, b in zip(module_params, before,
                                                                    strict=True)])
     assert moved.norm().item() == pytest.approx(0.5, rel=1e-4)
+
+
+def test_bfloat16_products_keep_the_gradients_and_everything_else_float32():
+    """The bfloat16 step's gradients point where the float32 step's do (cosine > 0.99 for
+    each group, the estimate within 0.1 nats of it); parameters, gradients and the returned
+    estimate stay float32."""
+    torch.manual_seed(0)
+    z, u, z_next = torch.rand(64, 48), torch.rand(64, 2) * 2 - 1, torch.rand(64, 48)
+    config = EmpowermentConfig.preset("scr_mj")
+    grads, estimates = {}, {}
+    for precision in PRECISIONS:
+        learner = EmpowermentLearner(config, precision=precision)
+        torch.manual_seed(1)
+        learner.nets.load_state_dict(EmpowermentNetworks(config).state_dict())
+        torch.manual_seed(2)
+        with learner.passes():
+            estimate = learner.nets.empowerment(z)
+            loss = learner.nets.transition_loss(z, u, z_next) - estimate.mean()
+        loss.backward()
+        assert estimate.dtype == torch.float32
+        assert all(p.dtype == p.grad.dtype == torch.float32 for p in learner.nets.parameters())
+        grads[precision] = [torch.cat([p.grad.flatten() for p in params])
+                            for params in (learner.mi_params, learner.transition_params)]
+        estimates[precision] = estimate.detach()
+    for a, b in zip(grads["float32"], grads["bfloat16"], strict=True):
+        assert float(F.cosine_similarity(a, b, dim=0)) > 0.99
+    assert float((estimates["float32"] - estimates["bfloat16"]).abs().max()) < 0.1
+    with pytest.raises(ValueError, match="float16"):
+        EmpowermentLearner(config, precision="float16")
 
 
 def test_invalid_rows_do_not_matter():
@@ -336,14 +367,14 @@ SMALL = dict(source_hidden=128, planning_hidden=(128, 128), transition_hidden=(1
              optimizer="adam", lr_source=1e-3, lr_transition=1e-3)
 
 
-def free_minus_boxed(config, steps=400, seed=0):
+def free_minus_boxed(config, steps=400, seed=0, precision="float32"):
     """Trains on 512 free and 512 boxed rows; mean estimates on fresh scenes."""
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     data = [np.concatenate(parts) for parts in zip(rows(free_scenes(rng, 512)),
                                                    rows(boxed_scenes(rng, 512)), strict=True)]
     z, u, z_next = (torch.from_numpy(a) for a in data)
-    learner = EmpowermentLearner(config)
+    learner = EmpowermentLearner(config, precision=precision)
     for _ in range(steps):
         idx = torch.randint(0, len(z), (256,))
         learner.step(z[idx], u[idx], z_next[idx])
@@ -357,14 +388,17 @@ def free_minus_boxed(config, steps=400, seed=0):
     return values[:256].mean(), values[256:].mean()
 
 
-@pytest.mark.parametrize("transition", ["gaussian", "deterministic"])
-def test_free_humans_are_more_empowered_than_boxed_in_ones(transition):
+@pytest.mark.parametrize("transition,precision", [("gaussian", "float32"),
+                                                  ("deterministic", "float32"),
+                                                  ("gaussian", "bfloat16")])
+def test_free_humans_are_more_empowered_than_boxed_in_ones(transition, precision):
     """The scr_mj transition (bounded actions, an interaction layer), at smaller widths and
     with Adam 1e-3 for speed (SGD at 1e-4 would need far more steps). Seeds 0-3 give
     Gaussian: free 0.4-1.1 nats, boxed 0.00 +- 0.02; deterministic: free 2.4-3.6, boxed
-    0.3-1.3 (a deterministic prediction leaks u)."""
+    0.3-1.3 (a deterministic prediction leaks u). Trained with bfloat16 products, the
+    Gaussian one separates as clearly."""
     config = EmpowermentConfig.preset("scr_mj", transition=transition, **SMALL)
-    free, boxed = free_minus_boxed(config)
+    free, boxed = free_minus_boxed(config, precision=precision)
     if transition == "gaussian":
         assert free - boxed > 0.5 and abs(boxed) < 0.1, (free, boxed)
     else:

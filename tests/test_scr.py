@@ -95,10 +95,12 @@ SNAPSHOT = dict(policy="scr", il_episodes=4, il_epochs=1, episodes=4, batches_pe
                 torch_threads=1, scr_bonus="snapshot", empowerment_every=2, bonus_refresh=4)
 
 
-def test_faster_schedule_resumes_to_the_same_weights(tmp_path):
-    whole = train(TrainConfig(**SNAPSHOT), tmp_path / "whole", progress=False)
-    train(TrainConfig(**dict(SNAPSHOT, episodes=2)), tmp_path / "parts", progress=False)
-    parts = train(TrainConfig(**SNAPSHOT), tmp_path / "parts", resume=True, progress=False)
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_faster_schedule_resumes_to_the_same_weights(tmp_path, precision):
+    settings = dict(SNAPSHOT, empowerment_precision=precision)
+    whole = train(TrainConfig(**settings), tmp_path / "whole", progress=False)
+    train(TrainConfig(**dict(settings, episodes=2)), tmp_path / "parts", progress=False)
+    parts = train(TrainConfig(**settings), tmp_path / "parts", resume=True, progress=False)
     for a, b in zip([*whole.net.parameters(), *whole.empowerment.parameters()],
                     [*parts.net.parameters(), *parts.empowerment.parameters()], strict=True):
         assert torch.equal(a, b)
@@ -133,3 +135,5 @@ def test_faster_schedule_steps_empowerment_every_k_and_caches_the_snapshot_bonus
         TrainConfig(policy="scr", scr_bonus="fresh")
     with pytest.raises(ValueError, match="empowerment_every"):
         TrainConfig(policy="scr", empowerment_every=0)
+    with pytest.raises(ValueError, match="'half'"):
+        TrainConfig(policy="scr", empowerment_precision="half")

@@ -363,6 +363,10 @@ def test_train_cli_builds_the_config_from_schedule_file_and_flags(tmp_path, monk
               "scr_fast", "--config", str(settings)])
     c = built["c"]
     assert (c.scr_bonus, c.empowerment_every, c.bonus_refresh) == ("snapshot", 10, 300)
+    cli.main(["train", "--policy", "scr", "--out", str(tmp_path / "b"), "--schedule",
+              "scr_bf16"])
+    c = built["c"]
+    assert (c.empowerment_precision, c.empowerment_every, c.scr_bonus) == ("bfloat16", 1, "live")
     capsys.readouterr()
     assert cli.main(["train", "--policy", "scr", "--out", str(tmp_path / "c"), "--schedule",
                      "quick"]) == 2

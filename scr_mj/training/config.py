@@ -16,9 +16,12 @@ from scr_mj import atomic
 #: Named sets of settings (``scr-mj train --schedule NAME``); the defaults are the paper's.
 #: ``scr_fast``: SCR's empowerment networks trained on every 10th batch, the value-target
 #: bonus from a snapshot of them taken every 5000 steps (`scr_mj.training.scr`).
+#: ``scr_bf16``: the SCR code's schedule with the empowerment networks' matrix products in
+#: bfloat16 (`scr_mj.empowerment`; fast only on CPUs with AMX or AVX512-BF16).
 SCHEDULES = {
     "default": {},
     "scr_fast": {"empowerment_every": 10, "scr_bonus": "snapshot", "bonus_refresh": 5000},
+    "scr_bf16": {"empowerment_precision": "bfloat16"},
 }
 
 
@@ -75,6 +78,10 @@ class TrainConfig:
             interaction layer; the code's networks otherwise) because with the code's and the
             paper's networks the estimate does not tell a free human from a boxed-in one
             (tests/test_empowerment.py); ``code`` and ``paper`` reproduce those.
+        empowerment_precision: arithmetic of SCR's empowerment networks' matrix products in
+            training: ``float32``, or ``bfloat16`` (`torch.autocast`; the weights, gradients,
+            optimisers and everything after the output layers stay float32). bfloat16 is
+            several times faster on CPUs with AMX or AVX512-BF16 and slower on others.
         workers: processes for the demonstration and validation episodes.
         torch_threads: torch intra-op threads of the training process.
     """
@@ -111,6 +118,7 @@ class TrainConfig:
     scr_bonus: str = "live"
     bonus_refresh: int = 5000
     empowerment: str = "scr_mj"
+    empowerment_precision: str = "float32"
     workers: int = 2
     torch_threads: int = 2
 
@@ -140,7 +148,12 @@ class TrainConfig:
         for name in ("epsilon_start", "epsilon_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        from scr_mj.empowerment import PRECISIONS
         from scr_mj.training.scr import BLENDS, BONUS_SOURCES
+
+        if self.empowerment_precision not in PRECISIONS:
+            raise ValueError(f"empowerment_precision must be one of {PRECISIONS}, got "
+                             f"{self.empowerment_precision!r}")
 
         if self.scr_bonus not in BONUS_SOURCES:
             raise ValueError(f"scr_bonus must be one of {BONUS_SOURCES}, got "

@@ -131,7 +131,8 @@ class TrainingRun:
 
             self.learner = ScrLearner(
                 self.policy.net, self.memory, self.sample_rng, c.batch_size,
-                EmpowermentLearner(self.policy.empowerment.config, self.policy.empowerment),
+                EmpowermentLearner(self.policy.empowerment.config, self.policy.empowerment,
+                                   precision=c.empowerment_precision),
                 blend=c.scr_blend, beta=c.scr_beta, empowerment_every=c.empowerment_every,
                 bonus=c.scr_bonus, bonus_refresh=c.bonus_refresh)
         else:

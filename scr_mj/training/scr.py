@@ -21,7 +21,8 @@ Each optimiser step on a batch of transitions (t -> t + 1):
 3. the value network regresses onto y'.
 
 That is the SCR code's schedule (``empowerment_every=1``, ``bonus="live"``): with it a batch
-costs about 1.9 GFLOP, 12 times SARL's. The faster schedule trains the
+costs about 1.9 GFLOP, 12 times SARL's (the empowerment networks' passes, in training and for
+the bonus, run in the empowerment learner's `precision`). The faster schedule trains the
 empowerment networks on every k-th batch only and takes the bonus from a snapshot of them
 (``bonus="snapshot"``): a copy refreshed every `bonus_refresh` steps whose estimate for each
 memory row is computed once per snapshot (one draw per human from a generator seeded by the
@@ -131,7 +132,7 @@ class ScrLearner(ValueLearner):
         elif stats is not None:
             bonus = empowerment.mean_over_humans(stats["estimate"], valid)  # detached
         else:
-            with torch.no_grad():
+            with torch.no_grad(), self.empowerment.passes():
                 bonus = empowerment.mean_over_humans(self.empowerment.nets.empowerment(z),
                                                      valid)
         self.last_stats["bonus"] = float(bonus.mean())
@@ -151,7 +152,7 @@ class ScrLearner(ValueLearner):
         z, _, _, valid = self._grids(block)
         generator = torch.Generator().manual_seed(
             int(self.snapshot_version * 1_000_003 + rows.start // VALUE_BLOCK))
-        with torch.no_grad():
+        with torch.no_grad(), self.empowerment.passes():
             estimate = self.snapshot.empowerment(z, generator=generator)
         return empowerment.mean_over_humans(estimate, valid).numpy()
 
