@@ -55,8 +55,10 @@ Precision: `EmpowermentLearner` can run the matrix products of its training pass
 bfloat16 (``precision="bfloat16"``, `torch.autocast`): the weights, their gradients and the
 optimisers stay float32, and every output layer's result is cast back to float32 before its
 tanh or softplus, so the densities, the estimate and the losses are float32 arithmetic on
-bfloat16-rounded activations. On CPUs with AMX or AVX512-BF16 that makes the products several
-times faster; elsewhere bfloat16 products are emulated and slower.
+bfloat16-rounded activations. On a CPU with AMX (these machines' AVX-512 Xeons) that takes the
+products of a batch's step from about 8.4 to 4.5 ms and the step from 14 to 10.5 ms on 2
+threads (README, "Speed"); on CPUs without AMX or AVX512-BF16 bfloat16 products are emulated
+and slower.
 """
 
 from __future__ import annotations

@@ -192,7 +192,7 @@ def test_bfloat16_products_keep_the_gradients_and_everything_else_float32():
     for a, b in zip(grads["float32"], grads["bfloat16"], strict=True):
         assert float(F.cosine_similarity(a, b, dim=0)) > 0.99
     assert float((estimates["float32"] - estimates["bfloat16"]).abs().max()) < 0.1
-    with pytest.raises(ValueError, match="float16"):
+    with pytest.raises(ValueError, match="'float16'"):
         EmpowermentLearner(config, precision="float16")
 
 

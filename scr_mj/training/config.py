@@ -80,8 +80,9 @@ class TrainConfig:
             (tests/test_empowerment.py); ``code`` and ``paper`` reproduce those.
         empowerment_precision: arithmetic of SCR's empowerment networks' matrix products in
             training: ``float32``, or ``bfloat16`` (`torch.autocast`; the weights, gradients,
-            optimisers and everything after the output layers stay float32). bfloat16 is
-            several times faster on CPUs with AMX or AVX512-BF16 and slower on others.
+            optimisers and everything after the output layers stay float32). With AMX it
+            makes a batch of the SCR code's schedule about 30% faster (13.7 against 19.4 ms
+            on 2 threads); on CPUs without AMX or AVX512-BF16 it is slower.
         workers: processes for the demonstration and validation episodes.
         torch_threads: torch intra-op threads of the training process.
     """
