@@ -263,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.set_defaults(func=cmd_compare)
 
     train = sub.add_parser("train", help=cmd_train.__doc__)
+    # VALUE_POLICIES' names, spelled out so that building the parser does not import torch
+    # (tests/test_training.py keeps the two equal).
     train.add_argument("--policy", required=True,
                        choices=("cadrl", "lstm_rl", "sarl", "sarl_om", "ib", "scr"))
     train.add_argument("--out", required=True, help="run folder (checkpoints, logs, weights)")
