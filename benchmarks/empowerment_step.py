@@ -1,0 +1,102 @@
+"""Where the time of one empowerment training step goes (SCR's code schedule runs one per batch).
+
+Run from the repository root::
+
+    python benchmarks/empowerment_step.py [--threads 2] [--steps 200] [--preset scr_mj]
+
+For each precision of `scr_mj.empowerment.PRECISIONS` it times `EmpowermentLearner.step` on a
+batch of 100 samples x 5 humans (500 grid rows, the training batch) and prints: the median step
+time; the matrix FLOPs of one step (forward and backward, counted by torch's FlopCounterMode);
+the time the step's matrix products take (``aten::mm`` and ``aten::addmm`` self time under
+`torch.profiler`) and the rate they reach, beside the rate of a 2048^2 product of the same
+dtype; and the rest of the step (element-wise operations, casts, gradient norms, optimisers).
+Inputs are random grids: the arithmetic of a step does not depend on their values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.profiler import ProfilerActivity, profile
+from torch.utils.flop_counter import FlopCounterMode
+
+try:
+    import scr_mj  # noqa: F401
+except ImportError:  # running from a checkout without installing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from scr_mj.empowerment import PRECISIONS, PRESETS, EmpowermentConfig, EmpowermentLearner
+
+BATCH, HUMANS = 100, 5
+DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+MATMULS = ("aten::mm", "aten::addmm")
+
+
+def large_product_gflops(dtype: torch.dtype, n: int = 2048, reps: int = 10) -> float:
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    a @ b
+    start = time.perf_counter()
+    for _ in range(reps):
+        a @ b
+    return 2 * n**3 * reps / (time.perf_counter() - start) / 1e9
+
+
+def measure(preset: str, precision: str, steps: int) -> dict:
+    torch.manual_seed(0)
+    learner = EmpowermentLearner(EmpowermentConfig.preset(preset), precision=precision)
+    z = torch.rand(BATCH, HUMANS, 48)
+    u = 2 * torch.rand(BATCH, HUMANS, 2) - 1
+    z_next = torch.rand(BATCH, HUMANS, 48)
+    valid = torch.ones(BATCH, HUMANS, dtype=torch.bool)
+
+    def step():
+        learner.step(z, u, z_next, valid)
+
+    for _ in range(20):
+        step()
+    times = []
+    for _ in range(steps):
+        start = time.perf_counter()
+        step()
+        times.append(time.perf_counter() - start)
+    with FlopCounterMode(display=False) as counter:
+        step()
+    profiled = max(steps // 4, 10)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(profiled):
+            step()
+    matmul_us = sum(e.self_cpu_time_total for e in prof.key_averages() if e.key in MATMULS)
+    flops = float(counter.get_total_flops())
+    step_ms = 1e3 * float(np.median(times))
+    matmul_ms = matmul_us / 1e3 / profiled
+    return {"step_ms": step_ms, "gflop": flops / 1e9, "matmul_ms": matmul_ms,
+            "matmul_gflops": flops / (matmul_ms * 1e-3) / 1e9,
+            "large_gflops": large_product_gflops(DTYPES[precision])}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--preset", choices=tuple(PRESETS), default="scr_mj")
+    args = parser.parse_args()
+    if args.threads < 1 or args.steps < 1:
+        parser.error(f"--threads and --steps must be >= 1, got {args.threads}, {args.steps}")
+    torch.set_num_threads(args.threads)
+    print(f"empowerment step, preset {args.preset}, {BATCH * HUMANS} grid rows, "
+          f"{args.threads} threads")
+    for precision in PRECISIONS:
+        r = measure(args.preset, precision, args.steps)
+        print(f"{precision:>9}: step {r['step_ms']:.2f} ms (median) | {r['gflop']:.3f} GFLOP | "
+              f"matrix products {r['matmul_ms']:.2f} ms = {r['matmul_gflops']:.0f} GFLOP/s "
+              f"(a 2048^2 product: {r['large_gflops']:.0f}) | rest "
+              f"{r['step_ms'] - r['matmul_ms']:.2f} ms")
+
+
+if __name__ == "__main__":
+    main()
