@@ -436,6 +436,8 @@ def test_every_shipped_policy_comes_with_its_record():
 def test_each_validation_keeps_the_weights_it_validated(tmp_path):
     import csv
 
+    from scr_mj.evaluation.report import weights_provenance
+
     policy = train(TrainConfig(policy="cadrl", seed=2, **dict(TINY, val_every=2, val_episodes=2)),
                    tmp_path / "run", progress=False)
     with open(tmp_path / "run" / "val.csv", newline="") as f:
@@ -446,3 +448,8 @@ def test_each_validation_keeps_the_weights_it_validated(tmp_path):
     last = ValuePolicy.load(kept[-1])  # the last validation saw the final weights
     assert all(torch.equal(a, b) for a, b in zip(last.net.parameters(), policy.net.parameters(),
                                                  strict=True))
+    # Evaluated, such weights record the run's settings and their episode.
+    provenance = weights_provenance(kept[0])
+    assert provenance["weights_rl_episode"] == 2
+    assert provenance["training"]["policy"] == "cadrl" and provenance["training"]["seed"] == 2
+    assert "weights_rl_episode" not in weights_provenance(tmp_path / "run" / "policy.pt")

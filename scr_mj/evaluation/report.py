@@ -13,6 +13,7 @@ import scr_mj
 from scr_mj import atomic
 from scr_mj.evaluation import metrics, paper
 from scr_mj.evaluation.records import EpisodeRecord
+from scr_mj.training import layout
 
 RESULT_FORMAT = 1
 
@@ -31,8 +32,10 @@ def weights_provenance(weights) -> dict:
     settings that trained them (``training``: the run's ``config.json`` in the weights' folder,
     as `scr-mj train` and the shipped weights have it; None without one). The training
     settings name the variant (e.g. SCR's blend and schedule) a result belongs to. Weights
-    that are an earlier checkpoint of their run (a ``status.json`` beside them with
-    ``weights_rl_episode``) also record that episode."""
+    saved at a given RL episode of their run, not at its end, also record that episode
+    (``weights_rl_episode``): a validation's weights (``RUN/validated/policy_EPISODE.pt``,
+    whose settings are the run's ``RUN/config.json``), or weights with a ``status.json``
+    beside them that gives ``weights_rl_episode`` (the shipped ones)."""
     if weights is None:
         return {"weights": None, "weights_sha256": None, "training": None}
     path = Path(weights)
@@ -40,10 +43,14 @@ def weights_provenance(weights) -> dict:
     shown = str(path)
     if path.resolve().is_relative_to(package):  # shipped weights: named inside the package
         shown = str(Path("scr_mj") / path.resolve().relative_to(package))
-    data = _json_dict(path.parent / "config.json")
+    folder, episode = path.parent, layout.validated_episode(path)
+    if episode is not None:
+        folder = folder.parent  # the run folder
+    else:
+        episode = _json_dict(folder / "status.json").get("weights_rl_episode")
+    data = _json_dict(folder / "config.json")
     training = data if "policy" in data and "episodes" in data else None
     provenance = {"weights": shown, "weights_sha256": file_sha256(path), "training": training}
-    episode = _json_dict(path.parent / "status.json").get("weights_rl_episode")
     if episode is not None:
         provenance["weights_rl_episode"] = episode
     return provenance

@@ -34,6 +34,7 @@ from scr_mj.evaluation.records import EpisodeRecord
 from scr_mj.policies import make_policy
 from scr_mj.policies.value import VALUE_POLICIES, ValuePolicy
 from scr_mj.tasks import load
+from scr_mj.training import layout
 from scr_mj.training.checkpoint import load_torch, save_torch
 from scr_mj.training.config import TrainConfig
 from scr_mj.training.learner import ValueLearner
@@ -355,8 +356,9 @@ class TrainingRun:
         self._append("val.csv", VAL_FIELDS, row)
         # The weights each validation saw, to ship the best-validated ones if a run's last
         # episodes do worse.
-        (self.out / "validated").mkdir(exist_ok=True)
-        self.policy.save(self.out / "validated" / f"policy_{self.episode:05d}.pt")
+        weights = layout.validated_weights(self.out, self.episode)
+        weights.parent.mkdir(exist_ok=True)
+        self.policy.save(weights)
         return row
 
     def run(self, resume: bool = False) -> ValuePolicy:
