@@ -146,6 +146,7 @@ def cmd_train(args) -> int:
     import json
     from pathlib import Path
 
+    from scr_mj.training import layout
     from scr_mj.training.config import SCHEDULES, TrainConfig
     from scr_mj.training.run import train
 
@@ -177,6 +178,11 @@ def cmd_train(args) -> int:
     print("training", json.dumps(dataclasses.asdict(config), sort_keys=True))
     train(config, args.out, resume=args.resume, progress=not args.quiet)
     print(f"done: {Path(args.out) / 'policy.pt'}")
+    best = layout.best_validation(args.out)
+    if best is not None:
+        episode, row, weights = best
+        print(f"best validation: RL episode {episode} (success {row['success_rate']}, "
+              f"time {row['nav_time'] or '-'} s): {weights}")
     return 0
 
 

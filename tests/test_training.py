@@ -433,6 +433,37 @@ def test_every_shipped_policy_comes_with_its_record():
         assert result["config"].get("weights_rl_episode") == status.get("weights_rl_episode")
 
 
+def test_best_validation_ranks_success_then_time_among_kept_weights(tmp_path, monkeypatch,
+                                                                    capsys):
+    from scr_mj import cli
+    from scr_mj.training import layout
+    from scr_mj.training import run as run_module
+
+    assert layout.best_validation(tmp_path) is None  # no val.csv yet
+    (tmp_path / "val.csv").write_text(
+        "episode,success_rate,collision_rate,timeout_rate,nav_time,avg_return,discomfort_freq\n"
+        "1000,0.9,0.1,0.0,9.5,0.2,0.1\n"
+        "2000,1.0,0.0,0.0,12.0,0.3,0.1\n"
+        "3000,1.0,0.0,0.0,11.0,0.3,0.1\n"
+        "4000,1.0,0.0,0.0,11.5,0.3,0.1\n"
+        "5000,0.0,1.0,0.0,,-0.2,0.1\n")
+    assert layout.best_validation(tmp_path) is None  # no kept weights
+    for episode in (1000, 2000, 4000, 5000):  # 3000's weights are missing
+        weights = layout.validated_weights(tmp_path, episode)
+        weights.parent.mkdir(exist_ok=True)
+        weights.write_bytes(b"")
+    episode, row, weights = layout.best_validation(tmp_path)
+    assert (episode, row["nav_time"]) == (4000, "11.5")
+    assert weights == tmp_path / "validated" / "policy_04000.pt"
+    assert layout.validated_episode(weights) == 4000
+    assert layout.validated_episode(tmp_path / "policy_04000.pt") is None  # not a validation's
+    # `scr-mj train` names it when it ends.
+    monkeypatch.setattr(run_module, "train", lambda config, out, **kw: None)
+    assert cli.main(["train", "--policy", "cadrl", "--out", str(tmp_path), "--quiet"]) == 0
+    assert (f"best validation: RL episode 4000 (success 1.0, time 11.5 s): {weights}"
+            in capsys.readouterr().out)
+
+
 def test_each_validation_keeps_the_weights_it_validated(tmp_path):
     import csv
 

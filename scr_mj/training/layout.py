@@ -1,13 +1,15 @@
 """Names inside a training run's folder (`scr-mj train --out`) that other code reads back.
 
-The run writes each validation's weights as ``validated/policy_EPISODE.pt`` beside its
-``config.json``; an evaluation of such weights finds the run's settings and the RL episode
-from the path (`scr_mj.evaluation.report.weights_provenance`). Importing this module costs
-nothing (no torch).
+The run writes each validation's row to ``val.csv`` and the weights it validated as
+``validated/policy_EPISODE.pt`` beside its ``config.json``. An evaluation of such weights finds
+the run's settings and the RL episode from the path
+(`scr_mj.evaluation.report.weights_provenance`); `best_validation` picks the weights to ship.
+Importing this module costs nothing (no torch).
 """
 
 from __future__ import annotations
 
+import csv
 import re
 from pathlib import Path
 
@@ -27,3 +29,25 @@ def validated_episode(weights) -> int | None:
     if match is None or path.parent.name != VALIDATED_DIR:
         return None
     return int(match.group(1))
+
+
+def best_validation(out) -> tuple[int, dict, Path] | None:
+    """The run's best validation whose weights were kept: highest success rate, then lowest
+    navigation time. Returns (RL episode, its ``val.csv`` row, the weights' path), or None when
+    the run has no such validation yet."""
+    path = Path(out) / "val.csv"
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        rows = [row for row in csv.DictReader(f)
+                if validated_weights(out, int(row["episode"])).is_file()]
+    if not rows:
+        return None
+
+    def rank(row):
+        time = float(row["nav_time"]) if row["nav_time"] else float("inf")
+        return -float(row["success_rate"]), time
+
+    best = min(rows, key=rank)
+    episode = int(best["episode"])
+    return episode, best, validated_weights(out, episode)
