@@ -9,8 +9,10 @@ batch of 100 samples x 5 humans (500 grid rows, the training batch) and prints: 
 time; the matrix FLOPs of one step (forward and backward, counted by torch's FlopCounterMode);
 the time the step's matrix products take (``aten::mm`` and ``aten::addmm`` self time under
 `torch.profiler`) and the rate they reach, beside the rate of a 2048^2 product of the same
-dtype; and the rest of the step (element-wise operations, casts, gradient norms, optimisers).
-Inputs are random grids: the arithmetic of a step does not depend on their values.
+dtype; and the rest of the step, its median less the products (element-wise operations,
+casts, gradient norms, optimisers). Inputs are random grids: the arithmetic of a step does not
+depend on their values. Run it with nothing else running: the median and the profiled products
+come from different steps, so under contention the rest is meaningless.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ try:
 except ImportError:  # running from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from train_speed import matmul_gflops  # this folder is the script's import path
+
 from scr_mj.empowerment import PRECISIONS, PRESETS, EmpowermentConfig, EmpowermentLearner
 
 BATCH, HUMANS = 100, 5
@@ -37,16 +41,7 @@ DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 MATMULS = ("aten::mm", "aten::addmm")
 
 
-def large_product_gflops(dtype: torch.dtype, n: int = 2048, reps: int = 10) -> float:
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    a @ b
-    start = time.perf_counter()
-    for _ in range(reps):
-        a @ b
-    return 2 * n**3 * reps / (time.perf_counter() - start) / 1e9
-
-
-def measure(preset: str, precision: str, steps: int) -> dict:
+def measure(preset: str, precision: str, steps: int, threads: int) -> dict:
     torch.manual_seed(0)
     learner = EmpowermentLearner(EmpowermentConfig.preset(preset), precision=precision)
     z = torch.rand(BATCH, HUMANS, 48)
@@ -76,7 +71,7 @@ def measure(preset: str, precision: str, steps: int) -> dict:
     matmul_ms = matmul_us / 1e3 / profiled
     return {"step_ms": step_ms, "gflop": flops / 1e9, "matmul_ms": matmul_ms,
             "matmul_gflops": flops / (matmul_ms * 1e-3) / 1e9,
-            "large_gflops": large_product_gflops(DTYPES[precision])}
+            "large_gflops": matmul_gflops(threads, dtype=DTYPES[precision])}
 
 
 def main():
@@ -91,7 +86,7 @@ def main():
     print(f"empowerment step, preset {args.preset}, {BATCH * HUMANS} grid rows, "
           f"{args.threads} threads")
     for precision in PRECISIONS:
-        r = measure(args.preset, precision, args.steps)
+        r = measure(args.preset, precision, args.steps, args.threads)
         print(f"{precision:>9}: step {r['step_ms']:.2f} ms (median) | {r['gflop']:.3f} GFLOP | "
               f"matrix products {r['matmul_ms']:.2f} ms = {r['matmul_gflops']:.0f} GFLOP/s "
               f"(a 2048^2 product: {r['large_gflops']:.0f}) | rest "

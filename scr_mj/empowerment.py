@@ -56,8 +56,8 @@ bfloat16 (``precision="bfloat16"``, `torch.autocast`): the weights, their gradie
 optimisers stay float32, and every output layer's result is cast back to float32 before its
 tanh or softplus, so the densities, the estimate and the losses are float32 arithmetic on
 bfloat16-rounded activations. On a CPU with AMX (these machines' AVX-512 Xeons) that takes the
-products of a batch's step from about 8.0 to 4.7 ms and the step from 12.8 to 9.7 ms on 2
-threads (`benchmarks/empowerment_step.py`; README, "Speed"); on CPUs without AMX or
+products of a batch's step from 8-12 to 4-4.7 ms and the step from 12.8-15.6 to 9.7-12.3
+ms on 2 threads (`benchmarks/empowerment_step.py`; README, "Speed"); on CPUs without AMX or
 AVX512-BF16 bfloat16 products are emulated and slower.
 """
 
