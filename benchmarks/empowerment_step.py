@@ -3,6 +3,7 @@
 Run from the repository root::
 
     python benchmarks/empowerment_step.py [--threads 2] [--steps 200] [--preset scr_mj]
+                                          [--compile]
 
 For each precision of `scr_mj.empowerment.PRECISIONS` it times `EmpowermentLearner.step` on a
 batch of 100 samples x 5 humans (500 grid rows, the training batch) and prints: the median step
@@ -12,7 +13,9 @@ the time the step's matrix products take (``aten::mm`` and ``aten::addmm`` self 
 dtype; and the rest of the step, its median less the products (element-wise operations,
 casts, gradient norms, optimisers). Inputs are random grids: the arithmetic of a step does not
 depend on their values. Run it with nothing else running: the median and the profiled products
-come from different steps, so under contention the rest is meaningless.
+come from different steps, so under contention the rest is meaningless. ``--compile`` adds a
+row per precision with `EmpowermentLearner.losses` (the step's forward passes) compiled by
+`torch.compile`.
 """
 
 from __future__ import annotations
@@ -41,9 +44,13 @@ DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 MATMULS = ("aten::mm", "aten::addmm")
 
 
-def measure(preset: str, precision: str, steps: int, threads: int) -> dict:
+def measure(preset: str, precision: str, steps: int, threads: int, compiled: bool = False
+            ) -> dict:
     torch.manual_seed(0)
     learner = EmpowermentLearner(EmpowermentConfig.preset(preset), precision=precision)
+    if compiled:  # the forward passes through inductor (and so their backward)
+        torch._dynamo.reset()  # a fresh compilation for each precision
+        learner.losses = torch.compile(learner.losses, dynamic=False)
     z = torch.rand(BATCH, HUMANS, 48)
     u = 2 * torch.rand(BATCH, HUMANS, 2) - 1
     z_next = torch.rand(BATCH, HUMANS, 48)
@@ -52,6 +59,9 @@ def measure(preset: str, precision: str, steps: int, threads: int) -> dict:
     def step():
         learner.step(z, u, z_next, valid)
 
+    start = time.perf_counter()
+    step()
+    compile_s = time.perf_counter() - start if compiled else None
     for _ in range(20):
         step()
     times = []
@@ -69,8 +79,8 @@ def measure(preset: str, precision: str, steps: int, threads: int) -> dict:
     flops = float(counter.get_total_flops())
     step_ms = 1e3 * float(np.median(times))
     matmul_ms = matmul_us / 1e3 / profiled
-    return {"step_ms": step_ms, "gflop": flops / 1e9, "matmul_ms": matmul_ms,
-            "matmul_gflops": flops / (matmul_ms * 1e-3) / 1e9,
+    return {"compile_s": compile_s, "step_ms": step_ms, "gflop": flops / 1e9,
+            "matmul_ms": matmul_ms, "matmul_gflops": flops / max(matmul_ms * 1e-3, 1e-9) / 1e9,
             "large_gflops": matmul_gflops(threads, dtype=DTYPES[precision])}
 
 
@@ -79,6 +89,9 @@ def main():
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--preset", choices=tuple(PRESETS), default="scr_mj")
+    parser.add_argument("--compile", action="store_true",
+                        help="also time the step with its forward passes compiled by "
+                             "torch.compile (needs a C++ compiler)")
     args = parser.parse_args()
     if args.threads < 1 or args.steps < 1:
         parser.error(f"--threads and --steps must be >= 1, got {args.threads}, {args.steps}")
@@ -86,12 +99,14 @@ def main():
     print(f"empowerment step, preset {args.preset}, {BATCH * HUMANS} grid rows, "
           f"{args.threads} threads")
     for precision in PRECISIONS:
-        r = measure(args.preset, precision, args.steps, args.threads)
-        print(f"{precision:>9}: step {r['step_ms']:.2f} ms (median) | {r['gflop']:.3f} GFLOP | "
-              f"matrix products {r['matmul_ms']:.2f} ms = {r['matmul_gflops']:.0f} GFLOP/s "
-              f"(a 2048^2 product: {r['large_gflops']:.0f}) | rest "
-              f"{r['step_ms'] - r['matmul_ms']:.2f} ms")
-
+        for compiled in (False, True) if args.compile else (False,):
+            r = measure(args.preset, precision, args.steps, args.threads, compiled)
+            name = precision + (" compiled" if compiled else "")
+            done = f" (compiled in {r['compile_s']:.1f} s)" if compiled else ""
+            print(f"{name:>18}: step {r['step_ms']:.2f} ms (median){done} | "
+                  f"{r['gflop']:.3f} GFLOP | matrix products {r['matmul_ms']:.2f} ms = "
+                  f"{r['matmul_gflops']:.0f} GFLOP/s (a 2048^2 product: "
+                  f"{r['large_gflops']:.0f}) | rest {r['step_ms'] - r['matmul_ms']:.2f} ms")
 
 if __name__ == "__main__":
     main()

@@ -435,10 +435,7 @@ class EmpowermentLearner:
         """
         z, u, z_next = _as_tensor(z), _as_tensor(u), _as_tensor(z_next)
         valid = None if valid is None else _as_tensor(valid, torch.bool)
-        with self.passes():
-            estimate = self.nets.empowerment(z)
-            mi = masked_mean(estimate, valid)
-            transition = self.nets.transition_loss(z, u, z_next, valid)
+        estimate, mi, transition = self.losses(z, u, z_next, valid)
         self.mi_optimizer.zero_grad(set_to_none=True)
         self.transition_optimizer.zero_grad(set_to_none=True)
         (transition - mi).backward()  # disjoint parameters: both steps' exact gradients
@@ -447,6 +444,14 @@ class EmpowermentLearner:
                 "mi_grad_norm": self._finish(self.mi_params, self.mi_optimizer),
                 "transition_grad_norm": self._finish(self.transition_params,
                                                      self.transition_optimizer)}
+
+    def losses(self, z, u, z_next, valid=None):
+        """The forward passes of `step` on tensors, in the learner's precision: the per-row
+        estimates, their mean over the valid rows and the transition loss."""
+        with self.passes():
+            estimate = self.nets.empowerment(z)
+            return (estimate, masked_mean(estimate, valid),
+                    self.nets.transition_loss(z, u, z_next, valid))
 
     def mi_step(self, z, valid=None) -> dict:
         """Only the MI step (source + planning); keys ``mi``, ``estimate``, ``mi_grad_norm``."""
