@@ -108,5 +108,6 @@ def main():
                   f"{r['matmul_gflops']:.0f} GFLOP/s (a 2048^2 product: "
                   f"{r['large_gflops']:.0f}) | rest {r['step_ms'] - r['matmul_ms']:.2f} ms")
 
+
 if __name__ == "__main__":
     main()
