@@ -484,3 +484,10 @@ def test_each_validation_keeps_the_weights_it_validated(tmp_path):
     assert provenance["weights_rl_episode"] == 2
     assert provenance["training"]["policy"] == "cadrl" and provenance["training"]["seed"] == 2
     assert "weights_rl_episode" not in weights_provenance(tmp_path / "run" / "policy.pt")
+    # So does the run's training checkpoint, with the episode it was written at.
+    provenance = weights_provenance(tmp_path / "run" / "checkpoint.pt")
+    assert provenance["weights_rl_episode"] == 4 and provenance["training"]["seed"] == 2
+    # A policy file that merely has the checkpoint's name records no episode.
+    (tmp_path / "other").mkdir()
+    policy.save(tmp_path / "other" / "checkpoint.pt")
+    assert "weights_rl_episode" not in weights_provenance(tmp_path / "other" / "checkpoint.pt")

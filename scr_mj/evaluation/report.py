@@ -32,10 +32,11 @@ def weights_provenance(weights) -> dict:
     settings that trained them (``training``: the run's ``config.json`` in the weights' folder,
     as `scr-mj train` and the shipped weights have it; None without one). The training
     settings name the variant (e.g. SCR's blend and schedule) a result belongs to. Weights
-    saved at a given RL episode of their run, not at its end, also record that episode
+    saved at a given RL episode of their run also record that episode
     (``weights_rl_episode``): a validation's weights (``RUN/validated/policy_EPISODE.pt``,
-    whose settings are the run's ``RUN/config.json``), or weights with a ``status.json``
-    beside them that gives ``weights_rl_episode`` (the shipped ones)."""
+    whose settings are the run's ``RUN/config.json``), a run's training checkpoint
+    (``RUN/checkpoint.pt``, which holds its episode), or weights with a ``status.json`` beside
+    them that gives ``weights_rl_episode`` (the shipped ones)."""
     if weights is None:
         return {"weights": None, "weights_sha256": None, "training": None}
     path = Path(weights)
@@ -47,6 +48,8 @@ def weights_provenance(weights) -> dict:
     if episode is not None:
         folder = folder.parent  # the run folder
     else:
+        episode = layout.checkpoint_episode(path)
+    if episode is None:
         episode = _json_dict(folder / "status.json").get("weights_rl_episode")
     data = _json_dict(folder / "config.json")
     training = data if "policy" in data and "episodes" in data else None

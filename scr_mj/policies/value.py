@@ -234,10 +234,11 @@ class ValuePolicy(Policy):
     @classmethod
     def load(cls, path, name: str | None = None, seed: int = 0) -> ValuePolicy:
         """Loads a policy saved by `save` (or a training checkpoint holding one)."""
+        from scr_mj.training import layout
         from scr_mj.training.checkpoint import load_torch
 
         data = load_torch(path)
-        if isinstance(data, dict) and data.get("format") == "scr_mj.train":
+        if isinstance(data, dict) and data.get("format") == layout.TRAIN_CHECKPOINT_FORMAT:
             data = data["policy"]  # a training checkpoint holds the policy
         policy = cls.from_checkpoint(data, source=str(path), name=name, seed=seed)
         policy.weights_path = str(path)

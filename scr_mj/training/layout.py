@@ -1,10 +1,12 @@
 """Names inside a training run's folder (`scr-mj train --out`) that other code reads back.
 
-The run writes each validation's row to ``val.csv`` and the weights it validated as
-``validated/policy_EPISODE.pt`` beside its ``config.json``. An evaluation of such weights finds
-the run's settings and the RL episode from the path
-(`scr_mj.evaluation.report.weights_provenance`); `best_validation` picks the weights to ship.
-Importing this module costs nothing (no torch).
+The run writes its resumable checkpoint as ``checkpoint.pt`` (tagged with
+`TRAIN_CHECKPOINT_FORMAT`, holding the policy and the RL episode it reached), each validation's
+row to ``val.csv`` and the weights it validated as ``validated/policy_EPISODE.pt``, all beside
+its ``config.json``. An evaluation of either kind of weights finds the run's settings and the
+RL episode of the weights (`scr_mj.evaluation.report.weights_provenance`); `best_validation`
+picks the weights to ship. Importing this module costs nothing (torch only when a checkpoint
+is read).
 """
 
 from __future__ import annotations
@@ -13,8 +15,29 @@ import csv
 import re
 from pathlib import Path
 
+CHECKPOINT_NAME = "checkpoint.pt"
+TRAIN_CHECKPOINT_FORMAT = "scr_mj.train"
 VALIDATED_DIR = "validated"
 _VALIDATED_NAME = re.compile(r"policy_(\d+)\.pt")
+
+
+def checkpoint_episode(weights) -> int | None:
+    """The RL episode a run's training checkpoint (``checkpoint.pt``) was written at (0 during
+    imitation); None for any other file.
+
+    Raises:
+        ValueError: a file named like a checkpoint is missing or corrupt
+            (`scr_mj.training.checkpoint.load_torch`).
+    """
+    path = Path(weights)
+    if path.name != CHECKPOINT_NAME:
+        return None
+    from scr_mj.training.checkpoint import load_torch
+
+    data = load_torch(path)
+    if not isinstance(data, dict) or data.get("format") != TRAIN_CHECKPOINT_FORMAT:
+        return None
+    return int(data["episode"])
 
 
 def validated_weights(out, episode: int) -> Path:

@@ -40,7 +40,6 @@ from scr_mj.training.config import TrainConfig
 from scr_mj.training.learner import ValueLearner
 from scr_mj.training.memory import ReplayMemory
 
-TRAIN_CHECKPOINT_FORMAT = "scr_mj.train"
 #: Settings a resumed run may change (e.g. to train for more episodes).
 RESUMABLE_CHANGES = frozenset({"episodes", "workers", "torch_threads", "checkpoint_every",
                                "val_every", "val_episodes"})
@@ -148,7 +147,7 @@ class TrainingRun:
     # -- files ------------------------------------------------------------------------------
     @property
     def checkpoint_path(self) -> Path:
-        return self.out / "checkpoint.pt"
+        return self.out / layout.CHECKPOINT_NAME
 
     def _elapsed(self) -> float:
         return self.elapsed_before + time.time() - self.start_time
@@ -164,7 +163,7 @@ class TrainingRun:
         if not memory_path.is_file():
             self.memory.save(memory_path)
         save_torch(self.checkpoint_path, {
-            "format": TRAIN_CHECKPOINT_FORMAT, "config": self.config.to_dict(),
+            "format": layout.TRAIN_CHECKPOINT_FORMAT, "config": self.config.to_dict(),
             "stage": self.stage, "il_epoch": self.il_epoch, "episode": self.episode,
             "memory_size": len(self.memory), "memory_file": memory_path.name,
             "elapsed_s": self._elapsed(),
@@ -182,7 +181,7 @@ class TrainingRun:
     def load_checkpoint(self) -> None:
         path = self.checkpoint_path
         data = load_torch(path)
-        if not isinstance(data, dict) or data.get("format") != TRAIN_CHECKPOINT_FORMAT:
+        if not isinstance(data, dict) or data.get("format") != layout.TRAIN_CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an scr_mj training checkpoint")
         # A setting added after the run was written counts as its default then.
         defaults = TrainConfig(policy=self.config.policy).to_dict()
