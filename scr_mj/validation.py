@@ -1,5 +1,9 @@
 """Checks of user-given values (type, finiteness, range) with errors that name the value.
 
+Two forms: the functions `integer`, `real`, `boolean` and `choice` check one argument, and a
+`Range` describes the numbers a setting accepts, so that a config's fields and the command-line
+options built from them (`Range.parse`) share one description (`Range.describe`).
+
 Each check returns the value in its plain Python type (``numpy.int64(3)`` -> ``3``), so a
 checked value can go into JSON as it is. Errors are `ArgumentError` (a `ValueError`); a value of
 the wrong type raises `ArgumentTypeError`, which is also a `TypeError`. Booleans are not
@@ -8,6 +12,7 @@ numbers here: ``True`` for a count or a length is refused, as are strings such a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 
@@ -144,3 +149,95 @@ def choice(name: str, value, choices) -> str:
     if value not in choices:
         raise ArgumentError(name, value, f"{name} must be one of {choices}, got {value!r}")
     return value
+
+
+# -- ranges of settings -------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The numbers a setting accepts.
+
+    Attributes:
+        integer: whole numbers only (an int, not a bool or a float); else any finite number.
+        low: the smallest allowed value (None: no lower bound).
+        high: the largest allowed value (None: no upper bound).
+        low_open: `low` itself is excluded.
+        high_open: `high` itself is excluded.
+    """
+
+    integer: bool = False
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+
+    def describe(self) -> str:
+        """What the range accepts, in words: ``"an integer >= 1"``, ``"a number in [0, 1]"``."""
+        what = "an integer" if self.integer else "a number"
+        low, high = _format(self.low), _format(self.high)
+        if self.low is not None and self.high is not None:
+            return (f"{what} in {'(' if self.low_open else '['}{low}, {high}"
+                    f"{')' if self.high_open else ']'}")
+        if self.low is not None:
+            return f"{what} {'>' if self.low_open else '>='} {low}"
+        if self.high is not None:
+            return f"{what} {'<' if self.high_open else '<='} {high}"
+        return what if self.integer else "a finite number"
+
+    def contains(self, value: float) -> bool:
+        """Whether the number `value` (of the right kind) lies within the bounds."""
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            return False
+        return self.high is None or not (value > self.high
+                                          or (self.high_open and value == self.high))
+
+    def check(self, value, name: str) -> int | float:
+        """`value` as an int (integer ranges) or a float.
+
+        Raises:
+            ArgumentTypeError: naming `name` and the value, for a value of another type
+                (bools and strings included).
+            ArgumentError: for a non-finite number or one outside the range.
+        """
+        kind = numbers.Integral if self.integer else numbers.Real
+        message = f"{name} must be {self.describe()}, got {brief(value, 60)}"
+        if not isinstance(value, kind) or _is_bool(value):
+            raise ArgumentTypeError(name, value, message)
+        number = value
+        if not self.integer:
+            try:
+                number = float(value)
+            except OverflowError:  # an int too large for a float
+                number = math.inf
+        if not (self.integer or math.isfinite(number)) or not self.contains(number):
+            raise ArgumentError(name, value, message)
+        return int(number) if self.integer else number
+
+    def parse(self, text: str) -> int | float:
+        """The number a command-line string gives.
+
+        Raises:
+            ValueError: saying what is expected and what `text` was.
+        """
+        try:
+            value = int(text) if self.integer else float(text)
+        except (TypeError, ValueError):
+            value = None
+        if value is None or (not self.integer and not math.isfinite(value)) \
+                or not self.contains(value):
+            raise ValueError(f"expected {self.describe()}, got {brief(text, 60)}")
+        return value
+
+
+def _format(bound: float | None) -> str:
+    if bound is None:
+        return ""
+    return str(int(bound)) if float(bound).is_integer() else f"{bound:g}"
+
+
+#: Common ranges.
+POSITIVE_INT = Range(integer=True, low=1)
+NONNEGATIVE_INT = Range(integer=True, low=0)
+FINITE = Range()
+POSITIVE = Range(low=0, low_open=True)
+NONNEGATIVE = Range(low=0)
+UNIT_INTERVAL = Range(low=0, high=1)

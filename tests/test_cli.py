@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 
 from scr_mj import cli
 from scr_mj.cli import args as cli_args
-from scr_mj.numeric import Range
 from scr_mj.training.config import TrainConfig
+from scr_mj.validation import Range
 
 FUZZ = settings(max_examples=150, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -1,7 +1,7 @@
 """What the commands share: the parser class, typed option values, lazily listed choices.
 
 Every numeric option takes one of the typed values here (`positive_int`, `finite_float`, ...,
-or `numbers` for any `scr_mj.numeric.Range`), so a bad value is an argparse error naming the
+or `numbers` for any `scr_mj.validation.Range`), so a bad value is an argparse error naming the
 option and the value: ``scr-mj evaluate: error: argument --success-window: expected a number
 > 0, got 'nan'``.
 """
@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable
 
 from scr_mj import scenes
 from scr_mj.arena import DYNAMICS_MODES
-from scr_mj.numeric import (
+from scr_mj.validation import (
     FINITE,
     NONNEGATIVE,
     NONNEGATIVE_INT,

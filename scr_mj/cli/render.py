@@ -20,7 +20,6 @@ from pathlib import Path
 
 from scr_mj import atomic, scenes
 from scr_mj.cli import args as cli_args
-from scr_mj.numeric import NONNEGATIVE
 from scr_mj.rendering import (
     CAMERAS,
     MAX_SIZE,
@@ -35,6 +34,7 @@ from scr_mj.rendering import (
     write_video,
 )
 from scr_mj.rendering.writers import gif_image
+from scr_mj.validation import NONNEGATIVE
 
 MAX_FPS = 120
 MAX_HOLD = 10

@@ -14,7 +14,9 @@ except ImportError:  # Python 3.10: the same parser as a package
 
 from scr_mj import atomic, files
 from scr_mj.arena import DYNAMICS_MODES
-from scr_mj.numeric import (
+from scr_mj.rewards import REWARD_PRESETS
+from scr_mj.scenes import CASE_COUNTS
+from scr_mj.validation import (
     NONNEGATIVE,
     NONNEGATIVE_INT,
     POSITIVE,
@@ -22,8 +24,6 @@ from scr_mj.numeric import (
     UNIT_INTERVAL,
     Range,
 )
-from scr_mj.rewards import REWARD_PRESETS
-from scr_mj.scenes import CASE_COUNTS
 
 #: Named sets of settings (``scr-mj train --schedule NAME``); the defaults are the paper's.
 #: ``scr_fast``: SCR's empowerment networks trained on every 10th batch, the value-target
