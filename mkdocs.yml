@@ -71,6 +71,7 @@ nav:
   - SCR and the paper's tables: scr.md
   - Evaluation and metrics: evaluation.md
   - Batched simulation: batch.md
+  - Gymnasium and Stable-Baselines3: gym.md
   - Results over seeds: seeds.md
   - Videos: videos.md
   - Interactive simulator and study: interactive.md
