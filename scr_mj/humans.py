@@ -30,23 +30,29 @@ TIME_HORIZON = 5.0
 
 
 @njit
-def _crowd_velocities(positions, velocities, goals, radii, max_speeds, neighbor_mask, active,
-                      time_step, pref, out, lp3, obstacles, commands):
+def _crowd_velocities(positions, velocities, goals, radii, own_radii, max_speeds, pref_caps,
+                      stop, neighbor_mask, active, time_step, pref, out, lp3, obstacles,
+                      commands):
     """Fills `commands` (B, H, 2) with the humans' ORCA velocities of B scenes; arrays as in
-    `OrcaCrowd`, scratch `pref`, `out` (B, 1 + H, 2) and `lp3` (B, 1 + H)."""
+    `OrcaCrowd`, (B, H) `pref_caps` (the preferred speed's cap) and `stop` (preferred velocity
+    zero), scratch `pref`, `out` (B, 1 + H, 2) and `lp3` (B, 1 + H)."""
     for b in range(positions.shape[0]):
         for i in range(positions.shape[1]):
             # Preferred velocity: the vector to the goal, capped at unit norm (CrowdNav caps it
-            # at 1 m/s whatever v_pref is).
+            # at 1 m/s whatever v_pref is), times a reaction's speed factor.
             dx = goals[b, i, 0] - positions[b, i, 0]
             dy = goals[b, i, 1] - positions[b, i, 1]
+            cap = 1.0 if i == 0 else pref_caps[b, i - 1]
             dist = math.hypot(dx, dy)
-            if dist > 1.0:
-                dx /= dist
-                dy /= dist
+            if dist > cap:
+                dx = dx / dist * cap
+                dy = dy / dist * cap
+            if i > 0 and stop[b, i - 1]:
+                dx = 0.0
+                dy = 0.0
             pref[b, i, 0] = dx
             pref[b, i, 1] = dy
-    _orca_kernel(positions, velocities, radii, radii, pref, max_speeds, neighbor_mask, True,
+    _orca_kernel(positions, velocities, radii, own_radii, pref, max_speeds, neighbor_mask, True,
                  time_step, NEIGHBOR_DIST, MAX_NEIGHBORS, TIME_HORIZON, out, lp3, obstacles)
     for b in range(commands.shape[0]):
         for h in range(commands.shape[1]):
@@ -93,6 +99,8 @@ class OrcaCrowd:
         self._out = np.zeros((b, n, 2))
         self._lp3 = np.empty((b, n), dtype=np.bool_)
         self._obstacles = np.zeros((b, int(num_obstacles), 3))
+        self._ones = np.ones((b, n - 1))  # no reaction: speed caps 1, nobody stops
+        self._no_stop = np.zeros((b, n - 1), dtype=bool)
 
     def set_scenes(self, ids, radii, v_prefs, goals, active, obstacles=None) -> None:
         """Sets the agents of scenes `ids` (k indices) for their new episodes.
@@ -123,10 +131,23 @@ class OrcaCrowd:
             obstacles[..., 2] += ORCA_RADIUS_MARGIN
             self._obstacles[ids] = obstacles
 
-    def velocities(self, positions: np.ndarray, velocities: np.ndarray,
-                   ids=None) -> np.ndarray:
+    def velocities(self, positions: np.ndarray, velocities: np.ndarray, ids=None,
+                   reaction=None) -> np.ndarray:
         """(B, H, 2) new velocities of the humans from (B, 1 + H, 2) agent states (or, with
-        `ids`, (k, H, 2) of those k scenes from their (k, 1 + H, 2) states)."""
+        `ids`, (k, H, 2) of those k scenes from their (k, 1 + H, 2) states).
+
+        Args:
+            positions, velocities: the agents' states, robot in row 0.
+            ids: the scenes of the rows, or None for all.
+            reaction: the humans' reaction to the robot this step (a
+                `scr_mj.reactions.ReactionArrays`, or any object with its four (B, H) or (k, H)
+                fields), or None for the crowd's `robot_visible` alone. ``sees_robot`` decides
+                whether the human sees the robot (instead of `robot_visible`); ``stop`` makes
+                its preferred velocity zero (ORCA still dodges); ``speed_scale`` multiplies
+                its preferred-speed cap and its max speed; ``space_scale`` multiplies the
+                radius the human uses for itself (ORCA has one own radius per agent, in every
+                pair; see docs/human-models.md).
+        """
         # The kernel computes in the dtype of the positions (see scr_mj.orca).
         positions = np.ascontiguousarray(positions, dtype=self._dtype)
         velocities = np.ascontiguousarray(velocities, dtype=float)
@@ -139,9 +160,28 @@ class OrcaCrowd:
                       np.empty((len(positions), *self._out.shape[1:])), self._lp3[ids],
                       self._obstacles[ids])
         goals, radii, max_speeds, mask, active, pref, out, lp3, obstacles = arrays
+        own_radii = radii
+        if reaction is None:
+            caps = self._ones if ids is None else self._ones[ids]
+            stop = self._no_stop if ids is None else self._no_stop[ids]
+        else:
+            shape = active.shape
+            sees = np.broadcast_to(np.asarray(reaction.sees_robot, dtype=bool), shape)
+            stop = np.ascontiguousarray(np.broadcast_to(
+                np.asarray(reaction.stop, dtype=bool), shape))
+            caps = np.ascontiguousarray(np.broadcast_to(
+                np.asarray(reaction.speed_scale, dtype=float), shape))
+            space = np.broadcast_to(np.asarray(reaction.space_scale, dtype=float), shape)
+            mask = mask.copy()
+            mask[:, 1:, 0] = active & sees
+            max_speeds = max_speeds.copy()
+            max_speeds[:, 1:] *= caps
+            own_radii = radii.copy()
+            own_radii[:, 1:] *= space
         commands = np.empty((len(positions), self.active.shape[1], 2))
-        _crowd_velocities(positions, velocities, goals, radii, max_speeds, mask, active,
-                          self._time_step, pref, out, lp3, obstacles, commands)
+        _crowd_velocities(positions, velocities, goals, radii, own_radii, max_speeds, caps,
+                          stop, mask, active, self._time_step, pref, out, lp3, obstacles,
+                          commands)
         if ids is not None:
             self._out[ids] = out
         return commands
@@ -179,10 +219,12 @@ class HumanCrowdPolicy:
                                np.asarray(goals)[None], self.active[None], obstacles[None])
         self.neighbor_mask = self._crowd.neighbor_mask
 
-    def velocities(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-        """(H, 2) new velocities of the humans from (1 + H, 2) current agent states."""
+    def velocities(self, positions: np.ndarray, velocities: np.ndarray,
+                   reaction=None) -> np.ndarray:
+        """(H, 2) new velocities of the humans from (1 + H, 2) current agent states; `reaction`
+        as for `OrcaCrowd.velocities`, of one scene ((1, H) arrays), or None."""
         return self._crowd.velocities(np.asarray(positions)[None],
-                                      np.asarray(velocities)[None])[0]
+                                      np.asarray(velocities)[None], reaction=reaction)[0]
 
     @property
     def robot_velocity(self) -> np.ndarray:

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from scr_mj import arena, rewards, scenes, validation
+from scr_mj import arena, reactions, rewards, scenes, validation
 
 #: Version of what the tasks do (see the module docstring); recorded with every result.
 TASK_VERSION = 1
@@ -59,7 +59,8 @@ class TaskConfig:
             reset raise `scr_mj.scenes.SceneError`.
         max_humans: human bodies in the model; observations are padded to it. None:
             `human_num` (5 for sampled sizes). At most `MAX_BODIES`.
-        robot_visible: whether humans see (and avoid) the robot.
+        robot_visible: whether humans see (and avoid) the robot: with `human_reaction`
+            None, True means the reaction ``"avoid"`` and False ``"ignore"``.
         dynamics: ``"dynamic"`` (force-limited servos and contacts) or ``"kinematic"``
             (velocities held exactly, CrowdNav's ``p += v * dt``); see `scr_mj.arena`.
         reward: reward preset, one of `scr_mj.rewards.REWARD_PRESETS`.
@@ -84,6 +85,15 @@ class TaskConfig:
             the robot's start or goal.
         max_obstacles: pillars in the model; observations are padded to it. None: the number
             of obstacles. At most `MAX_BODIES`.
+        human_reaction: how the humans react to the robot, one of
+            `scr_mj.reactions.REACTIONS` (``avoid``, ``ignore``, ``yield``, ``hurry``;
+            docs/human-models.md), or None for what `robot_visible` says. ``"ignore"`` sets
+            `robot_visible` False; the other reactions need humans that see the robot, so
+            they refuse ``robot_visible=False``. Stored as None for ``avoid`` and ``ignore``
+            (which `robot_visible` expresses), so equal tasks have equal configs; `reaction`
+            is the name in every case.
+        reaction_params: the constants of ``yield`` and ``hurry``
+            (`scr_mj.reactions.ReactionParams`, or a mapping of its fields).
     """
 
     scene_rule: str = "circle_crossing"
@@ -101,6 +111,8 @@ class TaskConfig:
     orca_precision: str = "float64"
     obstacles: tuple | None = None
     max_obstacles: int | None = None
+    human_reaction: str | None = None
+    reaction_params: reactions.ReactionParams = reactions.ReactionParams()
 
     def __post_init__(self):
         def store(name, value):
@@ -128,9 +140,26 @@ class TaskConfig:
                                                   ORCA_PRECISIONS))
         if self.obstacles is not None:
             store("obstacles", tuple(map(tuple, scenes.as_obstacles(self.obstacles).tolist())))
+        store("reaction_params", _params("reaction_params", self.reaction_params,
+                                         reactions.ReactionParams))
+        self._check_reaction()
         self._check_crowd()
         self._check_obstacles()
         self._check_speeds()
+
+    def _check_reaction(self) -> None:
+        if self.human_reaction is None:
+            return
+        reaction = reactions.check_reaction(self.human_reaction)
+        if reaction == "ignore":
+            object.__setattr__(self, "robot_visible", False)
+        elif not self.robot_visible:
+            raise validation.ArgumentError(
+                "human_reaction", reaction, f"human_reaction={reaction!r} needs humans that "
+                f"see the robot, but robot_visible=False (which means human_reaction="
+                f"'ignore'): give one of them")
+        object.__setattr__(self, "human_reaction",
+                           None if reaction in ("avoid", "ignore") else reaction)
 
     def _check_crowd(self) -> None:
         if self.human_num is None and self.scene_rule != "mixed":
@@ -180,8 +209,23 @@ class TaskConfig:
                 raise validation.ArgumentError(
                     f"scene_params.{name}", speed, f"scene_params.{name}={speed:g} m/s is "
                     f"beyond the velocity servos' range of {limit:g} m/s per axis")
+        factor = self.reaction_params.hurry_speed_factor
+        if self.reaction == "hurry" and p.human_v_pref_range[1] * factor > limit:
+            raise validation.ArgumentError(
+                "reaction_params.hurry_speed_factor", factor,
+                f"reaction_params.hurry_speed_factor={factor:g} takes the humans' preferred "
+                f"speed of up to {p.human_v_pref_range[1]:g} m/s beyond the velocity servos' "
+                f"range of {limit:g} m/s per axis")
 
     # -- what follows from the arguments -------------------------------------------------
+    @property
+    def reaction(self) -> str:
+        """The humans' reaction to the robot (`scr_mj.reactions.REACTIONS`): `human_reaction`,
+        or ``"avoid"``/``"ignore"`` from `robot_visible`."""
+        if self.human_reaction is not None:
+            return self.human_reaction
+        return "avoid" if self.robot_visible else "ignore"
+
     @property
     def largest_crowd(self) -> int:
         """The most humans a scene of this task has (`human_num`, or the sampled sizes'

@@ -37,7 +37,7 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from scr_mj import arena, rewards, rules, scenes, validation
+from scr_mj import arena, reactions, rewards, rules, scenes, validation
 from scr_mj.humans import HumanCrowdPolicy
 
 from .config import CONTROL_TIMESTEP, DEFAULT_TIME_LIMIT, TaskConfig
@@ -366,6 +366,8 @@ class CrowdNavTask(base.Task):
         max_obstacles: int | None = None,
         random=None,
         *,
+        human_reaction: str | None = None,
+        reaction_params: reactions.ReactionParams = reactions.ReactionParams(),
         config: TaskConfig | None = None,
     ):
         """Initialises the task; every argument is checked and a bad one raises ValueError.
@@ -373,8 +375,8 @@ class CrowdNavTask(base.Task):
         Args:
             scene_rule, human_num, max_humans, robot_visible, dynamics, reward,
             reward_params, phase, case, time_limit, control_timestep, scene_params,
-            orca_precision, obstacles, max_obstacles: the task's arguments, the fields of
-                `TaskConfig` (documented there).
+            orca_precision, obstacles, max_obstacles, human_reaction, reaction_params: the
+                task's arguments, the fields of `TaskConfig` (documented there).
             random: seed or RandomState of the task (train-phase stream).
             config: a `TaskConfig` to use instead of the separate arguments (which must then
                 be left at their defaults).
@@ -388,6 +390,7 @@ class CrowdNavTask(base.Task):
             reward_params=reward_params, phase=phase, case=case, time_limit=time_limit,
             control_timestep=control_timestep, scene_params=scene_params,
             orca_precision=orca_precision, obstacles=obstacles, max_obstacles=max_obstacles,
+            human_reaction=human_reaction, reaction_params=reaction_params,
         )
         if config is None:
             config = TaskConfig(**given)
@@ -444,6 +447,11 @@ class CrowdNavTask(base.Task):
                               doc="The humans' ORCA arithmetic (`TaskConfig.orca_precision`).")
     max_obstacles = property(lambda self: self.config.obstacle_bodies,
                              doc="Pillars in the model (`TaskConfig.obstacle_bodies`).")
+    human_reaction = property(lambda self: self.config.reaction,
+                              doc="The humans' reaction to the robot, a name "
+                                  "(`TaskConfig.reaction`).")
+    reaction_params = property(lambda self: self.config.reaction_params,
+                               doc="The reactions' constants (`TaskConfig.reaction_params`).")
 
     # -- episode set-up -------------------------------------------------------------------
     def set_next_case(self, case: int, phase: str | None = None) -> None:
@@ -548,8 +556,7 @@ class CrowdNavTask(base.Task):
         self._speed = np.zeros(1)
         self.last_step = None
         self._human_overrides: dict[int, np.ndarray] = {}
-        self._human_commands = self._apply_overrides(
-            self.crowd_policy.velocities(positions, np.zeros_like(positions)))
+        self._human_commands = self._crowd_commands(positions, np.zeros_like(positions))
 
     # -- dynamics ---------------------------------------------------------------------------
     @property
@@ -609,8 +616,7 @@ class CrowdNavTask(base.Task):
             human_commands=self._human_commands,
             obstacle_distance=float(out.obstacle_distance[0]),
         )
-        self._human_commands = self._apply_overrides(
-            self.crowd_policy.velocities(path[-1], physics.agent_velocities()))
+        self._human_commands = self._crowd_commands(path[-1], physics.agent_velocities())
 
     def run_humans_to_goals(self, physics: Physics, max_time: float = 1000.0) -> np.ndarray:
         """Simulates on after the episode until every human has reached its goal.
@@ -665,6 +671,14 @@ class CrowdNavTask(base.Task):
                              f"of {arena.CONTROL_LIMIT:g} m/s per axis")
         self._human_overrides[index] = v
         self._human_commands[index] = v
+
+    def _crowd_commands(self, positions, velocities) -> np.ndarray:
+        """The humans' next commands from (1 + H, 2) agent states: the crowd's velocities
+        under the task's reaction to the robot, with the overrides applied."""
+        reaction = reactions.crowd_reaction(self.human_reaction, self.reaction_params,
+                                            positions[None], velocities[None])
+        return self._apply_overrides(self.crowd_policy.velocities(positions, velocities,
+                                                                  reaction))
 
     def _apply_overrides(self, commands: np.ndarray) -> np.ndarray:
         """Keeps the humans' ORCA velocities and returns them with the overrides applied."""

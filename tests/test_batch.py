@@ -8,7 +8,7 @@ same cases and actions, comparing with ``np.array_equal`` / ``==`` (no tolerance
 import numpy as np
 import pytest
 
-from scr_mj import actions, scenes
+from scr_mj import actions, reactions, scenes
 from scr_mj.batch import EVENTS, PHYSICS_ERROR, Batch, ScenePhysicsError
 from scr_mj.tasks import load
 
@@ -109,6 +109,14 @@ EXACT = [
     # per-scene radii and speeds: per-simulation model fields in dynamic mode
     ("circle_crossing", 7, 2, 40, dict(random=8, scene_params=scenes.SceneParams(
         randomize_attributes=True))),
+    # every reaction to the robot (the ones that depend on the state with wide zones, so
+    # they act often), also with pillars and sampled crowds
+    *[("circle_crossing", 7, 2, 40, dict(random=20 + k, human_reaction=reaction,
+                                         reaction_params={"yield_distance": 2.0,
+                                                          "hurry_distance": 3.0}))
+      for k, reaction in enumerate(reactions.REACTIONS)],
+    ("circle_crossing_pillars", 7, 2, 40, dict(random=25, human_reaction="yield")),
+    ("mixed", 7, 2, 40, dict(random=26, human_reaction="hurry", time_limit=6.0)),
 ]
 
 

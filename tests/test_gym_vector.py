@@ -56,10 +56,23 @@ def test_make_vec_gives_the_batched_env():
     assert env.observation_space.contains(observation)
 
 
+def test_the_humans_reaction_reaches_the_task_of_make_and_make_vec():
+    single = gymnasium.make(ID, human_reaction="yield", reaction_params={"yield_horizon": 2.0})
+    assert single.unwrapped.dm_env.task.human_reaction == "yield"
+    assert single.unwrapped.dm_env.task.reaction_params.yield_horizon == 2.0
+    vec = _vec(2, human_reaction="hurry")
+    assert vec.unwrapped.batch.task.human_reaction == "hurry"
+    with pytest.raises(ValueError, match="human_reaction.*'run'"):
+        _vec(2, human_reaction="run")
+
+
 @pytest.mark.parametrize("id, kwargs", [
     (ID, {"dynamics": "kinematic"}),
     (ID, {"dynamics": "dynamic"}),
     ("scr_mj/CircleCrossingPillars-v1", {"dynamics": "kinematic", "human_num": 3}),
+    (ID, {"dynamics": "kinematic", "human_reaction": "yield",
+          "reaction_params": {"yield_distance": 2.0}}),
+    (ID, {"dynamics": "dynamic", "human_reaction": "hurry"}),
 ])
 def test_scene_i_plays_the_single_envs_episodes(id, kwargs):
     # A 3 s time limit: episodes end (by collision, success or time) and scenes reset.

@@ -10,7 +10,7 @@ A control step of all N scenes, each stage one call over the scene axis:
 3. the step's outcome by the task's rules (`scr_mj.rules.step_outcomes`): distances over the
    step, arrivals, reward terms, events;
 4. the human stage: every scene's humans' next velocities in one ORCA call
-   (`scr_mj.humans.OrcaCrowd`);
+   (`scr_mj.humans.OrcaCrowd`), under the task's reaction to the robot (`scr_mj.reactions`);
 5. observations (`scr_mj.rules.states`); scenes whose episode ended report it and start their
    next case (auto-reset).
 
@@ -27,7 +27,7 @@ import typing
 import numpy as np
 from dm_control.rl import control
 
-from scr_mj import humans, rewards, rules, scenes
+from scr_mj import humans, reactions, rewards, rules, scenes
 from scr_mj import tasks as _tasks
 
 from .physics import DynamicPhysics, KinematicPhysics
@@ -303,8 +303,8 @@ class Batch:
                             arrays.model_obstacles)
         self._humans.set_scenes(ids, arrays.radii, arrays.v_prefs, arrays.goals,
                                 arrays.human_mask, arrays.obstacles)
-        self._human_commands[ids] = self._humans.velocities(
-            arrays.positions, np.zeros_like(arrays.positions), ids=ids)
+        self._human_commands[ids] = self._crowd_velocities(
+            arrays.positions, np.zeros_like(arrays.positions), ids)
         self._arrival_times[ids] = np.nan
         self._steps[ids] = 0
         self._returns[ids] = 0.0
@@ -420,7 +420,15 @@ class Batch:
         """(N, H, 2) the humans' velocity commands for the next step, from the agents' state
         after this one (ORCA from each human's own view, every scene in one call)."""
         p = self._physics
-        return self._humans.velocities(p.positions, p.velocities)
+        return self._crowd_velocities(p.positions, p.velocities)
+
+    def _crowd_velocities(self, positions, velocities, ids=None) -> np.ndarray:
+        """The crowd's velocities from (N or k, 1 + H, 2) agent states (of scenes `ids`)
+        under the task's reaction to the robot, as the single task computes them."""
+        task = self.task
+        reaction = reactions.crowd_reaction(task.human_reaction, task.reaction_params,
+                                            positions, velocities)
+        return self._humans.velocities(positions, velocities, ids=ids, reaction=reaction)
 
     # -- look-ahead -------------------------------------------------------------------------
     def lookahead(self, robot_velocities) -> _tasks.Lookahead:

@@ -24,6 +24,7 @@ from scr_mj.numeric import (
     UNIT_INTERVAL,
     Range,
 )
+from scr_mj.reactions import REACTIONS
 
 
 class Parser(argparse.ArgumentParser):
@@ -156,6 +157,21 @@ def dynamics_option(p, default: str | None = "dynamic") -> None:
                    help="physics: dynamic (agents are bodies driven by velocity servos, "
                         "pushing each other) or kinematic (positions follow p += v dt, overlaps "
                         "detected geometrically, as CrowdNav)")
+
+
+def reaction_option(p) -> None:
+    """Adds ``--human-reaction``: how the humans react to the robot (`reaction_kwargs` turns
+    it into task arguments)."""
+    p.add_argument("--human-reaction", choices=REACTIONS, default=None,
+                   help="how the humans react to the robot: avoid it, ignore it, yield to it "
+                        "(stop near its path ahead) or hurry past it (docs/human-models.md; "
+                        "default: the task's, avoid when the robot is visible, else ignore)")
+
+
+def reaction_kwargs(args) -> dict:
+    """The task arguments of ``--human-reaction`` (none when it is not given)."""
+    reaction = getattr(args, "human_reaction", None)
+    return {} if reaction is None else {"human_reaction": reaction}
 
 
 def add_parser(subparsers, name: str, run: Callable | None,

@@ -14,6 +14,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--case", type=cli_args.nonnegative_int, default=0,
                    help="the case (seeded scene) of the phase")
     cli_args.dynamics_option(p)
+    cli_args.reaction_option(p)
 
 
 def _straight_to_goal(observation) -> np.ndarray:
@@ -29,12 +30,13 @@ def run(args) -> int:
 
     env = load(args.task, task_kwargs={
         "phase": args.phase, "case": args.case, "dynamics": args.dynamics,
+        **cli_args.reaction_kwargs(args),
     })
     timestep = env.reset()
     task = env.task
     print(f"task {args.task}, phase {args.phase}, case {task.case}, dynamics {args.dynamics}, "
           f"{int(timestep.observation['human_mask'].sum())} humans, "
-          f"robot visible: {task.robot_visible}")
+          f"robot visible: {task.robot_visible}, humans' reaction: {task.human_reaction}")
     print(f"{'t (s)':>6} {'robot x':>8} {'robot y':>8} {'vx':>6} {'vy':>6} {'d_min':>7} "
           f"{'reward':>8}  event")
     ret, discount = 0.0, 1.0

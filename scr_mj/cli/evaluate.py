@@ -27,6 +27,7 @@ def add_parser(subparsers) -> None:
                             default=None, help="humans see the robot (the default, but for ib)")
     visibility.add_argument("--invisible", dest="robot_visible", action="store_false",
                             help="humans do not see the robot (the default for ib)")
+    cli_args.reaction_option(p)
     p.add_argument("--workers", type=cli_args.positive_int, default=2,
                    help="worker processes (the results do not depend on it)")
     p.add_argument("--out", required=True, metavar="FILE",
@@ -79,11 +80,12 @@ def run(args) -> int:
     atomic.check_writable(args.out)
     if args.markdown:
         atomic.check_writable(args.markdown)
-    # A policy trained with the robot invisible (ib) is tested that way unless --visible.
-    kwargs = {"phase": args.phase, "dynamics": args.dynamics}
+    # A policy trained with the robot invisible (ib) is tested that way unless --visible or
+    # --human-reaction says otherwise.
+    kwargs = {"phase": args.phase, "dynamics": args.dynamics, **cli_args.reaction_kwargs(args)}
     if args.robot_visible is not None:
         kwargs["robot_visible"] = args.robot_visible
-    elif args.policy in ROBOT_INVISIBLE_POLICIES:
+    elif args.policy in ROBOT_INVISIBLE_POLICIES and args.human_reaction is None:
         kwargs["robot_visible"] = False
         print(f"{args.policy}: trained with the robot invisible, so tested that way "
               f"(--visible to change)")

@@ -72,6 +72,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--case", type=cli_args.nonnegative_int, default=0,
                    help="the case (seeded scene) of the phase")
     cli_args.dynamics_option(p)
+    cli_args.reaction_option(p)
     p.add_argument("--out", required=True, metavar="FILE",
                    help="FILE.mp4 (or FILE.gif for a GIF only)")
     p.add_argument("--gif", action="store_true", help="also write FILE.gif beside FILE.mp4")
@@ -178,7 +179,8 @@ def run(args) -> int:
 
     # -- work -------------------------------------------------------------------------------
     env = load(args.task, task_kwargs={"phase": args.phase, "case": args.case,
-                                       "dynamics": args.dynamics})
+                                       "dynamics": args.dynamics,
+                                       **cli_args.reaction_kwargs(args)})
     recordings = [record_episode(env, policy, args.case, overlay=overlay, task_name=args.task,
                                  name=label)
                   for policy, (label, _) in zip(policies, specs, strict=True)]
