@@ -11,6 +11,7 @@ import sys
 
 from scr_mj.cli import (
     compare,
+    cross_eval,
     demo,
     evaluate,
     interactive,
@@ -26,8 +27,8 @@ from scr_mj.cli import (
 from scr_mj.cli.args import HelpFormatter, Parser
 
 #: The commands, in the order ``scr-mj --help`` lists them.
-COMMANDS = (demo, evaluate, compare, train, sweep, plot, paper_tables, render, interactive,
-            study, tasks, policies)
+COMMANDS = (demo, evaluate, compare, cross_eval, train, sweep, plot, paper_tables, render,
+            interactive, study, tasks, policies)
 
 
 def build_parser() -> Parser:
