@@ -63,9 +63,14 @@ def _committed_results() -> list[Path]:
                    *ROOT.glob("scr_mj/pretrained/*/eval*.json.gz")])
 
 
+#: Task arguments added after the committed results were written: their records lack them, and
+#: `TaskConfig.from_dict` gives them their defaults, which do what those tasks did.
+LATER_TASK_FIELDS = {"human_reaction", "reaction_params"}
+
+
 def test_every_committed_result_records_its_full_task_config():
-    """Each committed result file names its task in full (every `TaskConfig` field, defaults
-    included, as `build_result` records it) and the task version, so that
+    """Each committed result file names its task in full (every `TaskConfig` field of its
+    time, defaults included, as `build_result` records it) and the task version, so that
     ``TaskConfig.from_dict(config["task_config"])`` rebuilds what it evaluated."""
     import dataclasses
 
@@ -80,8 +85,9 @@ def test_every_committed_result_records_its_full_task_config():
         name = str(path.relative_to(ROOT))
         assert "task_config" in config and "task_version" in config, name
         kwargs = {k: v for k, v in config["task_kwargs"].items() if k != "random"}
-        assert set(config["task_config"]) == fields, name
-        assert config["task_config"] == task_config(config["task"], **kwargs).to_dict(), name
+        assert fields - LATER_TASK_FIELDS <= set(config["task_config"]) <= fields, name
+        assert (TaskConfig.from_dict(config["task_config"])
+                == task_config(config["task"], **kwargs)), name
         assert isinstance(config["task_version"], int), name
 
 
