@@ -121,3 +121,16 @@ def test_demo_says_the_humans_reaction(capsys):
     assert cli.main(["demo", "--dynamics", "kinematic", "--human-reaction", "ignore"]) == 0
     out = capsys.readouterr().out
     assert "robot visible: False, humans' reaction: ignore" in out
+
+
+def test_result_rows_name_the_humans_reaction():
+    from scr_mj.evaluation import report
+
+    def label(**task_kwargs):
+        return report.row_label({"config": {"task": "circle_crossing", "policy": {"name": "x"},
+                                            "task_kwargs": task_kwargs}})
+
+    assert label() == "x (dynamic, visible)"
+    assert label(human_reaction="yield") == "x (dynamic, visible, humans yield)"
+    assert label(human_reaction="ignore") == "x (dynamic, invisible)"
+    assert label(human_reaction="avoid", dynamics="kinematic") == "x (kinematic, visible)"

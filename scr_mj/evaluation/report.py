@@ -209,13 +209,17 @@ _DIGITS = {"success_rate": 3, "collision_rate": 3, "nav_time": 2, "discomfort_fr
 
 
 def row_label(result: dict) -> str:
-    """e.g. ``orca (kinematic, visible, safety_space=0.15)``."""
+    """e.g. ``orca (kinematic, visible, safety_space=0.15)``, or ``sarl (dynamic, visible,
+    humans yield)`` for humans that react to the robot other than by avoiding or ignoring it."""
     config = result["config"]
     task = config.get("task_kwargs", {})
+    reaction = task.get("human_reaction")
     visible = "visible" if task.get("robot_visible", True) else "invisible"
-    if config.get("task", "").endswith("_invisible"):
+    if config.get("task", "").endswith("_invisible") or reaction == "ignore":
         visible = "invisible"
     parts = [task.get("dynamics", "dynamic"), visible]
+    if reaction not in (None, "avoid", "ignore"):
+        parts.append(f"humans {reaction}")
     policy = config["policy"]
     if "safety_space" in policy:
         parts.append(f"safety_space={policy['safety_space']:g}")
