@@ -9,7 +9,9 @@ running ORCA with a preferred velocity that shrinks to zero: it hovers at its go
 dodges. Because an agent's ORCA velocity depends only on its own parameters and the others'
 positions, velocities and radii, all these per-human problems are one `orca` call with a
 neighbour mask (who sees whom; the robot only when it is visible). Static pillars, where a
-task has them, are avoided by everyone with all of the responsibility (`scr_mj.orca`).
+task has them, are avoided by everyone with all of the responsibility (`scr_mj.orca`). A
+reaction to the robot (`scr_mj.reactions`) changes, per step and human, whether it sees the
+robot, its preferred velocity, its speeds and its own radius (`OrcaCrowd.velocities`).
 """
 
 from __future__ import annotations
