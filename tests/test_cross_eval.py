@@ -134,3 +134,23 @@ def test_result_rows_name_the_humans_reaction():
     assert label(human_reaction="yield") == "x (dynamic, visible, humans yield)"
     assert label(human_reaction="ignore") == "x (dynamic, invisible)"
     assert label(human_reaction="avoid", dynamics="kinematic") == "x (kinematic, visible)"
+
+
+def test_the_docs_table_is_the_committed_one():
+    """The cross-evaluation rows docs/evaluation.md shows are those of the committed table,
+    whose cells are committed too."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    table = (root / "results" / "cross_eval" / "cross_eval.md").read_text()
+    docs = (root / "docs" / "evaluation.md").read_text()
+    rows = [line for line in docs.splitlines() if line.startswith("| ") and "<br>C " in line]
+    assert len(rows) >= 2
+    assert [row for row in rows if row not in table] == []
+    header = next(line for line in table.splitlines() if line.startswith("| policy"))
+    assert header in docs
+    data = json.loads((root / "results" / "cross_eval" / "cross_eval.json").read_text())
+    for models in data["cells"].values():
+        for reactions in models.values():
+            for cell in reactions.values():
+                assert (root / "results" / "cross_eval" / cell["file"]).is_file()
