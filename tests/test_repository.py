@@ -51,9 +51,12 @@ def test_no_tracked_file_is_over_2_mib():
 def test_per_episode_records_are_stored_compressed():
     """Every result file with its per-episode rows is a .json.gz (read by `scr-mj compare`
     and the tables as it is); no plain copy is left beside it."""
+    import json
+
     files = _files(*SHIPPED)
     plain = [str(p.relative_to(ROOT)) for p in files if p.suffix == ".json"
-             and (p.relative_to(ROOT).parts[0] == "results" or p.name.startswith("eval"))]
+             and (p.relative_to(ROOT).parts[0] == "results" or p.name.startswith("eval"))
+             and "per_episode" in json.loads(p.read_text())]  # not a table's summary
     assert plain == []
     assert len([p for p in files if p.name.endswith(".json.gz")]) >= 20
 
