@@ -51,9 +51,12 @@ def test_no_tracked_file_is_over_2_mib():
 def test_per_episode_records_are_stored_compressed():
     """Every result file with its per-episode rows is a .json.gz (read by `scr-mj compare`
     and the tables as it is); no plain copy is left beside it."""
+    import json
+
     files = _files(*SHIPPED)
     plain = [str(p.relative_to(ROOT)) for p in files if p.suffix == ".json"
-             and (p.relative_to(ROOT).parts[0] == "results" or p.name.startswith("eval"))]
+             and (p.relative_to(ROOT).parts[0] == "results" or p.name.startswith("eval"))
+             and "per_episode" in json.loads(p.read_text())]  # not a table's summary
     assert plain == []
     assert len([p for p in files if p.name.endswith(".json.gz")]) >= 20
 
@@ -63,9 +66,14 @@ def _committed_results() -> list[Path]:
                    *ROOT.glob("scr_mj/pretrained/*/eval*.json.gz")])
 
 
+#: Task arguments added after the committed results were written: their records lack them, and
+#: `TaskConfig.from_dict` gives them their defaults, which do what those tasks did.
+LATER_TASK_FIELDS = {"human_reaction", "reaction_params"}
+
+
 def test_every_committed_result_records_its_full_task_config():
-    """Each committed result file names its task in full (every `TaskConfig` field, defaults
-    included, as `build_result` records it) and the task version, so that
+    """Each committed result file names its task in full (every `TaskConfig` field of its
+    time, defaults included, as `build_result` records it) and the task version, so that
     ``TaskConfig.from_dict(config["task_config"])`` rebuilds what it evaluated."""
     import dataclasses
 
@@ -80,8 +88,9 @@ def test_every_committed_result_records_its_full_task_config():
         name = str(path.relative_to(ROOT))
         assert "task_config" in config and "task_version" in config, name
         kwargs = {k: v for k, v in config["task_kwargs"].items() if k != "random"}
-        assert set(config["task_config"]) == fields, name
-        assert config["task_config"] == task_config(config["task"], **kwargs).to_dict(), name
+        assert fields - LATER_TASK_FIELDS <= set(config["task_config"]) <= fields, name
+        assert (TaskConfig.from_dict(config["task_config"])
+                == task_config(config["task"], **kwargs)), name
         assert isinstance(config["task_version"], int), name
 
 
