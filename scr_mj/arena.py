@@ -17,6 +17,15 @@ Dynamics modes:
 * ``kinematic``: contacts are disabled and the task sets every agent's joint velocity to its
   command at the start of each control step; the (unlimited) servo then holds it exactly, so
   positions follow CrowdNav's ``p += v * dt``. Overlaps are detected geometrically by the task.
+
+Human models (`HUMAN_MODELS`): ORCA humans (``"orca"``) and kinematic Social Force humans
+(``"sfm"``) have the velocity servos above. In dynamic mode the force models' humans are pushed
+by their forces instead: two ``<motor>`` actuators (``human_fx_i``, ``human_fy_i``, gear 1: the
+control is the force in N along world x and y) on the same slide joints, with the velocity
+servo's force limit ``mass * max_accel``. Headed Social Force humans (``"hsfm"``) also turn:
+a yaw hinge ``human_yaw_i`` (in kinematic mode without an actuator, the task sets its angle;
+in dynamic mode with a motor ``human_tau_i``, the torque in N m, unlimited) and a small
+marker ``human_nose_i`` on the front of the head (no contacts, no mass) that shows the heading.
 """
 
 from __future__ import annotations
@@ -36,6 +45,8 @@ DYNAMIC_TIMESTEP = 0.025
 #: is exact (the task computes the continuous minimum distance analytically).
 KINEMATIC_TIMESTEP = 0.25
 DYNAMICS_MODES = ("dynamic", "kinematic")
+#: The human behaviour models: ORCA, the Social Force Model, the headed Social Force Model.
+HUMAN_MODELS = ("orca", "sfm", "hsfm")
 
 ROBOT_COLOR = (1.0, 0.55, 0.1, 1.0)
 OBSTACLE_COLOR = (0.45, 0.45, 0.48, 1.0)
@@ -91,8 +102,11 @@ def _fmt(*values: float) -> str:
     return " ".join(f"{v:.6g}" for v in values)
 
 
-def _add_agent(worldbody, actuator, name: str, suffix: str, body: AgentBody, rgba, dynamics: str):
-    """Adds one agent body, its two actuators and its goal site."""
+def _add_agent(worldbody, actuator, name: str, suffix: str, body: AgentBody, rgba, dynamics: str,
+               motors: bool = False, yaw: bool = False):
+    """Adds one agent body, its actuators and its goal site (`motors`: force motors instead
+    of velocity servos; `yaw`: a yaw hinge and a heading marker, with a torque motor if
+    `motors`)."""
     z = body.height / 2
     agent = etree.SubElement(worldbody, "body", name=f"{name}{suffix}", pos=_fmt(0, 0, z))
     for axis, vec in (("x", "1 0 0"), ("y", "0 1 0")):
@@ -100,18 +114,38 @@ def _add_agent(worldbody, actuator, name: str, suffix: str, body: AgentBody, rgb
             agent, "joint", name=f"{name}_{axis}{suffix}", type="slide", axis=vec,
             damping="0", armature="0", limited="false",
         )
+    if yaw:
+        etree.SubElement(agent, "joint", name=f"{name}_yaw{suffix}", type="hinge",
+                         axis="0 0 1", damping="0", armature="0", limited="false")
+    half = max(body.height / 2 - body.radius, 0.01)
     etree.SubElement(
         agent, "geom", name=f"{name}_geom{suffix}", type="capsule",
-        size=_fmt(body.radius, max(body.height / 2 - body.radius, 0.01)), mass=_fmt(body.mass),
+        size=_fmt(body.radius, half), mass=_fmt(body.mass),
         rgba=_fmt(*rgba),
         contype="1", conaffinity="1", condim="1", friction="0 0 0",
     )
+    if yaw:
+        etree.SubElement(
+            agent, "geom", name=f"{name}_nose{suffix}", type="sphere", size=_fmt(0.08),
+            pos=_fmt(0.7 * body.radius, 0, half + body.radius * 0.8), mass="0",
+            rgba=_fmt(0.15, 0.15, 0.15, 1), contype="0", conaffinity="0",
+        )
     goal_rgba = ROBOT_GOAL_COLOR if name == "robot" else (rgba[0], rgba[1], rgba[2], 0.6)
     etree.SubElement(
         worldbody, "site", name=f"{name}_goal{suffix}", type="cylinder",
         size=_fmt(0.12 if name == "robot" else 0.08, 0.005), pos=_fmt(0, 0, 0.006),
         rgba=_fmt(*goal_rgba),
     )
+    if motors:
+        force = body.mass * body.max_accel
+        for axis in ("x", "y"):
+            etree.SubElement(actuator, "motor", name=f"{name}_f{axis}{suffix}",
+                             joint=f"{name}_{axis}{suffix}", gear="1", ctrllimited="false",
+                             forcelimited="true", forcerange=_fmt(-force, force))
+        if yaw:
+            etree.SubElement(actuator, "motor", name=f"{name}_tau{suffix}",
+                             joint=f"{name}_yaw{suffix}", gear="1", ctrllimited="false")
+        return
     if dynamics == "dynamic":
         kv = body.mass / body.servo_time_constant
         force = body.mass * body.max_accel
@@ -133,6 +167,7 @@ def build_arena_xml(
     robot_body: AgentBody = ROBOT_BODY,
     human_body: AgentBody = HUMAN_BODY,
     num_obstacles: int = 0,
+    human_model: str = "orca",
 ) -> str:
     """Returns the MJCF string of an arena with one robot and `num_humans` humans.
 
@@ -145,11 +180,17 @@ def build_arena_xml(
         num_obstacles: static pillars (bodies ``obstacle_0``, ... without joints, each with
             a vertical capsule ``obstacle_geom_0``, ...) that agents collide with; the task
             places and sizes them per episode.
+        human_model: one of `HUMAN_MODELS`: which actuators and joints the humans get (see
+            the module docstring; ``"orca"``: velocity servos only).
 
     Raises:
-        ValueError: on an unknown dynamics mode or a negative crowd size or obstacle count.
+        ValueError: on an unknown dynamics mode or human model, or a negative crowd size or
+            obstacle count.
     """
     validation.choice("dynamics", dynamics, DYNAMICS_MODES)
+    validation.choice("human_model", human_model, HUMAN_MODELS)
+    motors = human_model != "orca" and dynamics == "dynamic"
+    yaw = human_model == "hsfm"
     num_humans = validation.integer("num_humans", num_humans, minimum=0)
     num_obstacles = validation.integer("num_obstacles", num_obstacles, minimum=0)
     text = resources.files("scr_mj.assets").joinpath("arena.xml").read_bytes()
@@ -166,7 +207,7 @@ def build_arena_xml(
     for i in range(num_humans):
         _add_agent(
             worldbody, actuator, "human", f"_{i}", human_body, human_color(i, num_humans),
-            dynamics,
+            dynamics, motors=motors, yaw=yaw,
         )
     for k in range(num_obstacles):
         # One static body per pillar: moving a body is safe, whereas the world body's collision
@@ -211,9 +252,11 @@ def agent_elements(model) -> dict:
 
     Returns a dict, robot first: ``names`` (``robot``, ``human_0``, ...), and int arrays
     ``qpos`` and ``qvel`` (addresses of the x then y joint of each agent), ``ctrl`` (their
-    actuators),
-    ``geoms`` and ``sites`` (goal markers); and ``obstacle_bodies`` and ``obstacle_geoms``,
-    the static pillars'.
+    actuators: velocity servos, or the force motors of force-model humans),
+    ``geoms`` and ``sites`` (goal markers); ``obstacle_bodies`` and ``obstacle_geoms``,
+    the static pillars'; ``motors`` (bool, (1 + H,)) which agents have force motors;
+    ``yaw_qpos``, ``yaw_qvel`` (the humans' yaw hinges, empty if they have none) and
+    ``yaw_ctrl`` (their torque motors, empty if none); ``bodies`` the agents' body ids.
 
     Raises:
         ValueError: if the model lacks an element an arena has.
@@ -229,15 +272,27 @@ def agent_elements(model) -> dict:
     names = ["robot"]
     while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"human_{len(names) - 1}") >= 0:
         names.append(f"human_{len(names) - 1}")
-    out = {"names": names, "qpos": [], "qvel": [], "ctrl": [], "geoms": [], "sites": []}
+    out = {"names": names, "qpos": [], "qvel": [], "ctrl": [], "geoms": [], "sites": [],
+           "motors": [], "yaw_qpos": [], "yaw_qvel": [], "yaw_ctrl": [], "bodies": []}
+    actuator = mujoco.mjtObj.mjOBJ_ACTUATOR
     for name in names:
         kind, _, index = name.partition("_")
         suffix = f"_{index}" if index else ""
+        motor = mujoco.mj_name2id(model, actuator, f"{kind}_fx{suffix}") >= 0
+        out["motors"].append(motor)
+        out["bodies"].append(find(mujoco.mjtObj.mjOBJ_BODY, name))
         for axis in ("x", "y"):
             joint = find(mujoco.mjtObj.mjOBJ_JOINT, f"{kind}_{axis}{suffix}")
             out["qpos"].append(int(model.jnt_qposadr[joint]))
             out["qvel"].append(int(model.jnt_dofadr[joint]))
-            out["ctrl"].append(find(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{kind}_v{axis}{suffix}"))
+            out["ctrl"].append(find(actuator, f"{kind}_{'f' if motor else 'v'}{axis}{suffix}"))
+        yaw = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{kind}_yaw{suffix}")
+        if yaw >= 0:
+            out["yaw_qpos"].append(int(model.jnt_qposadr[yaw]))
+            out["yaw_qvel"].append(int(model.jnt_dofadr[yaw]))
+            tau = mujoco.mj_name2id(model, actuator, f"{kind}_tau{suffix}")
+            if tau >= 0:
+                out["yaw_ctrl"].append(tau)
         out["geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"{kind}_geom{suffix}"))
         out["sites"].append(find(mujoco.mjtObj.mjOBJ_SITE, f"{kind}_goal{suffix}"))
     out["obstacle_bodies"], out["obstacle_geoms"] = [], []
@@ -246,5 +301,6 @@ def agent_elements(model) -> dict:
         k = len(out["obstacle_bodies"])
         out["obstacle_bodies"].append(body)
         out["obstacle_geoms"].append(find(mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_geom_{k}"))
-    return {key: value if key == "names" else np.array(value, dtype=int)
+    return {key: value if key == "names" else np.array(value, dtype=bool if key == "motors"
+                                                        else int)
             for key, value in out.items()}

@@ -34,6 +34,7 @@ from scr_mj import arena
 from .config import (
     CONTROL_TIMESTEP,
     DEFAULT_TIME_LIMIT,
+    HUMAN_MODELS,
     TASK_VERSION,
     TaskConfig,
     field_names,
@@ -49,6 +50,7 @@ from .crowd_nav import (
     Lookahead,
     Physics,
     StepInfo,
+    make_crowd,
 )
 
 SUITE = containers.TaggedTasks()
@@ -60,9 +62,9 @@ PILLARS = ((0.0, 0.0, 0.4), (-1.6, 1.4, 0.3), (1.6, -1.4, 0.3))
 
 __all__ = [
     "ACTION_NAME", "ALL_TASKS", "CONTROL_TIMESTEP", "CrowdNavTask", "DEFAULT_TIME_LIMIT",
-    "EVENTS", "HUMAN_FIELDS", "Lookahead", "OBSERVATION_FIELDS", "OBSTACLE_FIELDS", "PILLARS",
-    "Physics", "ROBOT_FIELDS", "StepInfo", "SUITE", "TASK_VERSION", "TaskConfig", "from_config",
-    "load", "make_environment", "task_config",
+    "EVENTS", "HUMAN_FIELDS", "HUMAN_MODELS", "Lookahead", "OBSERVATION_FIELDS",
+    "OBSTACLE_FIELDS", "PILLARS", "Physics", "ROBOT_FIELDS", "StepInfo", "SUITE", "TASK_VERSION",
+    "TaskConfig", "from_config", "load", "make_crowd", "make_environment", "task_config",
 ]
 
 #: Task arguments a factory takes besides time_limit (the config's fields but the rule).
@@ -70,8 +72,9 @@ _TASK_KWARGS = frozenset(field_names()) - {"scene_rule", "time_limit", "control_
 
 
 @functools.lru_cache(maxsize=16)
-def _arena_xml(num_humans: int, dynamics: str, num_obstacles: int) -> str:
-    return arena.build_arena_xml(num_humans, dynamics, num_obstacles=num_obstacles)
+def _arena_xml(num_humans: int, dynamics: str, num_obstacles: int, human_model: str) -> str:
+    return arena.build_arena_xml(num_humans, dynamics, num_obstacles=num_obstacles,
+                                 human_model=human_model)
 
 
 def _check_known(task_kwargs: dict) -> None:
@@ -103,7 +106,7 @@ def from_config(config: TaskConfig, random=None, environment_kwargs=None
             raise ValueError(f"pass {reserved!r} to the task factory, not in environment_kwargs")
     task = CrowdNavTask.from_config(config, random=random)
     physics = Physics.from_xml_string(_arena_xml(task.max_humans, task.dynamics,
-                                                 task.max_obstacles))
+                                                 task.max_obstacles, config.human_model))
     control_timestep = config.control_timestep
     if task.dynamics == "dynamic":
         substeps = max(1, round(control_timestep / arena.DYNAMIC_TIMESTEP))

@@ -19,7 +19,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from scr_mj import arena, rewards, scenes, validation
+from scr_mj import arena, rewards, scenes, social_force, validation
+from scr_mj.social_force import crowd as force_crowd
 
 #: Version of what the tasks do (see the module docstring); recorded with every result.
 TASK_VERSION = 1
@@ -36,6 +37,8 @@ MAX_BODIES = 200
 MAX_CONTROL_TIMESTEP = 10.0
 MAX_TIME_LIMIT = 1.0e6
 ORCA_PRECISIONS = ("float64", "float32")
+#: The humans' behaviour models (`TaskConfig.human_model`).
+HUMAN_MODELS = arena.HUMAN_MODELS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,6 +87,21 @@ class TaskConfig:
             the robot's start or goal.
         max_obstacles: pillars in the model; observations are padded to it. None: the number
             of obstacles. At most `MAX_BODIES`.
+        human_model: how the humans move, one of `HUMAN_MODELS`: ``"orca"`` (CrowdNav's ORCA
+            humans), ``"sfm"`` (the Social Force Model) or ``"hsfm"`` (the headed Social Force
+            Model); see docs/human-models.md.
+        human_model_params: the force model's parameters (`scr_mj.social_force.
+            SocialForceParams` for ``"sfm"``, `HeadedSocialForceParams` for ``"hsfm"``, or a
+            mapping of its fields; ``forces`` of the headed model may be a mapping too); None:
+            the model's defaults (stored resolved). Must be None for ``"orca"``. Parameters
+            the model would integrate unstably at the task's time step (the kinematic
+            sub-step, or the dynamic physics step) are refused with the reason.
+        human_groups: k >= 2: the force models' humans walk in groups of k consecutive humans
+            of the scene (slots 0..k-1, k..2k-1, ...; a last group of one walks alone), with
+            the group terms of Moussaid et al. 2010; 0: no groups.
+        human_group_params: the group terms' parameters (`scr_mj.social_force.GroupParams`,
+            or a mapping of its fields); None: the defaults (stored resolved when
+            `human_groups` >= 2; must be None without groups).
     """
 
     scene_rule: str = "circle_crossing"
@@ -101,6 +119,10 @@ class TaskConfig:
     orca_precision: str = "float64"
     obstacles: tuple | None = None
     max_obstacles: int | None = None
+    human_model: str = "orca"
+    human_model_params: object = None
+    human_groups: int = 0
+    human_group_params: object = None
 
     def __post_init__(self):
         def store(name, value):
@@ -131,6 +153,7 @@ class TaskConfig:
         self._check_crowd()
         self._check_obstacles()
         self._check_speeds()
+        self._check_human_model()
 
     def _check_crowd(self) -> None:
         if self.human_num is None and self.scene_rule != "mixed":
@@ -181,7 +204,71 @@ class TaskConfig:
                     f"scene_params.{name}", speed, f"scene_params.{name}={speed:g} m/s is "
                     f"beyond the velocity servos' range of {limit:g} m/s per axis")
 
+    def _check_human_model(self) -> None:
+        def store(name, value):
+            object.__setattr__(self, name, value)
+
+        model = validation.choice("human_model", self.human_model, HUMAN_MODELS)
+        store("human_model", model)
+        groups = validation.integer("human_groups", self.human_groups, minimum=0,
+                                    maximum=MAX_BODIES)
+        if groups == 1:
+            raise validation.ArgumentError(
+                "human_groups", groups, "human_groups=1 forms no group: give 0 (no groups) "
+                "or a group size >= 2")
+        store("human_groups", groups)
+        if model == "orca":
+            for name in ("human_model_params", "human_group_params"):
+                if getattr(self, name) is not None:
+                    raise validation.ArgumentError(
+                        name, getattr(self, name), f"{name} is for the force models ('sfm', "
+                        f"'hsfm'); human_model='orca' takes none")
+            if groups:
+                raise validation.ArgumentError(
+                    "human_groups", groups, f"human_groups={groups} needs a force model "
+                    f"('sfm' or 'hsfm'); ORCA humans walk alone")
+            return
+        kind = (social_force.HeadedSocialForceParams if model == "hsfm"
+                else social_force.SocialForceParams)
+        params = self.human_model_params
+        if params is None:
+            params = force_crowd.default_params(model)
+        elif isinstance(params, Mapping) and model == "hsfm" and isinstance(
+                params.get("forces"), Mapping):
+            params = dict(params, forces=_model_params(
+                "human_model_params.forces", params["forces"], social_force.SocialForceParams))
+        store("human_model_params", _model_params("human_model_params", params, kind))
+        group_params = self.human_group_params
+        if not groups and group_params is not None:
+            raise validation.ArgumentError(
+                "human_group_params", group_params, "human_group_params needs human_groups "
+                ">= 2")
+        if groups:
+            group_params = social_force.GroupParams() if group_params is None else group_params
+            store("human_group_params", _model_params("human_group_params", group_params,
+                                                      social_force.GroupParams))
+        p = self.scene_params
+        r_min = p.human_radius_range[0]
+        try:
+            force_crowd.check_model_stability(
+                self.human_model_params, self.dynamics, self.control_timestep,
+                self.physics_timestep, max_v_pref=p.human_v_pref_range[1],
+                min_contact_distance=min(2 * r_min, r_min + p.robot_radius),
+                group_params=self.human_group_params)
+        except ValueError as error:
+            raise validation.ArgumentError("human_model_params", self.human_model_params,
+                                           f"human_model_params: {error}") from None
+
     # -- what follows from the arguments -------------------------------------------------
+    @property
+    def physics_timestep(self) -> float:
+        """The physics step (s): the control step in steps of about
+        `scr_mj.arena.DYNAMIC_TIMESTEP` (dynamic), or the whole control step (kinematic)."""
+        if self.dynamics == "dynamic":
+            return self.control_timestep / max(1, round(self.control_timestep
+                                                        / arena.DYNAMIC_TIMESTEP))
+        return self.control_timestep
+
     @property
     def largest_crowd(self) -> int:
         """The most humans a scene of this task has (`human_num`, or the sampled sizes'
@@ -268,6 +355,17 @@ def _params(name: str, value, kind):
         raise validation.ArgumentError(name, value, f"{name} has unknown field(s) {unknown}; "
                                        f"known: {sorted(fields)}")
     return kind(**value)
+
+
+def _model_params(name: str, value, kind):
+    """`_params` for the human models' parameter dataclasses, whose own checks raise
+    ValueError: as an `ArgumentError` naming the task argument."""
+    try:
+        return _params(name, value, kind)
+    except validation.ArgumentError:
+        raise
+    except (TypeError, ValueError) as error:
+        raise validation.ArgumentError(name, value, f"{name}: {error}") from None
 
 
 def _plain(value):

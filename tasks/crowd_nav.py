@@ -38,7 +38,8 @@ from dm_control.suite import base
 from dm_env import specs
 
 from scr_mj import arena, rewards, rules, scenes, validation
-from scr_mj.humans import HumanCrowdPolicy
+from scr_mj.humans import HumanCrowdPolicy, OrcaCrowd
+from scr_mj.social_force.crowd import ForceCrowd
 
 from .config import CONTROL_TIMESTEP, DEFAULT_TIME_LIMIT, TaskConfig
 
@@ -130,7 +131,30 @@ class Physics(mujoco.Physics):
     def _build_layout(self):
         e = arena.agent_elements(self.model.ptr)
         return dict(e, num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
-                    qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]))
+                    qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]),
+                    human_ctrl=_as_slice(e["ctrl"][2:]))
+
+    def set_substep_controller(self, controller) -> None:
+        """Calls ``controller(physics)`` before every physics step of `step` (e.g. to set
+        force controls from the current state); None: none."""
+        self.__dict__["_substep_controller"] = controller
+
+    # -- the headed humans' yaw joints --------------------------------------------------------
+    def human_headings(self) -> np.ndarray:
+        """(H,) the humans' headings (rad; their yaw joints' angles; empty without them)."""
+        return self.data.ptr.qpos[self._layout()["yaw_qpos"]].copy()
+
+    def human_yaw_rates(self) -> np.ndarray:
+        """(H,) the humans' angular velocities about their yaw axes (rad/s)."""
+        return self.data.ptr.qvel[self._layout()["yaw_qvel"]].copy()
+
+    def set_human_headings(self, headings) -> None:
+        """Turns the humans' yaw joints to (H,) `headings` (rad), at rest (a no-op for
+        humans without yaw joints)."""
+        layout = self._layout()
+        if len(layout["yaw_qpos"]):
+            self.data.ptr.qpos[layout["yaw_qpos"]] = headings
+            self.data.ptr.qvel[layout["yaw_qvel"]] = 0.0
 
     # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
     # The hot accessors read the raw MjData (the dm_control wrappers cost ~1 us per access).
@@ -235,9 +259,16 @@ class Physics(mujoco.Physics):
         before = warnings.tolist()  # (lists compare faster than small arrays)
         start = data.time
         path[0] = qpos[index]
-        for k in range(nstep):
-            mj.mj_step(model, data)
-            path[k + 1] = qpos[index]
+        controller = self.__dict__.get("_substep_controller")
+        if controller is None:
+            for k in range(nstep):
+                mj.mj_step(model, data)
+                path[k + 1] = qpos[index]
+        else:
+            for k in range(nstep):
+                controller(self)
+                mj.mj_step(model, data)
+                path[k + 1] = qpos[index]
         # Bring positions of bodies, geoms and sites up to date for renderers and users.
         mj.mj_kinematics(model, data)
         self.__dict__["_substep_positions"] = path.reshape(nstep + 1, -1, 2)
@@ -292,7 +323,9 @@ class StepInfo:
         reward_terms: the named reward terms (`scr_mj.rewards.REWARD_TERMS`).
         min_distance: minimum surface distance robot-human over the step (m; inf: no humans).
         discomfort: whether 0 <= min_distance < discomfort distance (also on terminal steps).
-        human_commands: (H, 2) the ORCA velocities the humans were commanded.
+        human_commands: (H, 2) the velocities the humans were commanded (ORCA's; the
+            Social Force models': kinematic, the chord of the model's step; dynamic, the
+            desired velocity at the step's start, the forces pushing them towards it).
         obstacle_distance: minimum surface distance robot-obstacle over the step (m; inf: no
             obstacles). Below 0 it is a collision.
     """
@@ -323,6 +356,32 @@ Attributes:
     min_distances: (K,) each candidate's minimum surface distance to the humans over the step
         (the distance to an obstacle where that one is hit: negative).
 """
+
+
+#: Task arguments whose default is None (a config given beside them must leave them None).
+_NONE_DEFAULTS = ("obstacles", "human_model_params", "human_group_params")
+
+
+def make_crowd(config: TaskConfig, num_scenes: int, model: mj.MjModel):
+    """The human stage of `num_scenes` scenes of a task of `config` on its compiled arena
+    `model`: an `scr_mj.humans.OrcaCrowd` for ``human_model="orca"``, else a
+    `scr_mj.social_force.crowd.ForceCrowd` (its bodies' mass and yaw inertia read from
+    `model`). The single task and the batched simulator both build their crowd here."""
+    obstacles = len(scenes.as_obstacles(config.resolved_scene_params.obstacles))
+    if config.human_model == "orca":
+        return OrcaCrowd(num_scenes, config.human_bodies, config.robot_visible,
+                         config.control_timestep, config.orca_precision,
+                         num_obstacles=obstacles)
+    bodies = arena.agent_elements(model)["bodies"]
+    human = int(bodies[1]) if len(bodies) > 1 else None
+    return ForceCrowd(
+        num_scenes, config.human_bodies, config.human_model, config.human_model_params,
+        robot_visible=config.robot_visible, control_timestep=config.control_timestep,
+        dynamics=config.dynamics, physics_timestep=config.physics_timestep,
+        num_obstacles=obstacles, group_size=config.human_groups,
+        group_params=config.human_group_params,
+        body_mass=float(model.body_mass[human]) if human is not None else 1.0,
+        yaw_inertia=float(model.body_inertia[human, 2]) if human is not None else 1.0)
 
 
 class CrowdNavTask(base.Task):
@@ -364,6 +423,10 @@ class CrowdNavTask(base.Task):
         orca_precision: str = "float64",
         obstacles=None,
         max_obstacles: int | None = None,
+        human_model: str = "orca",
+        human_model_params=None,
+        human_groups: int = 0,
+        human_group_params=None,
         random=None,
         *,
         config: TaskConfig | None = None,
@@ -373,7 +436,8 @@ class CrowdNavTask(base.Task):
         Args:
             scene_rule, human_num, max_humans, robot_visible, dynamics, reward,
             reward_params, phase, case, time_limit, control_timestep, scene_params,
-            orca_precision, obstacles, max_obstacles: the task's arguments, the fields of
+            orca_precision, obstacles, max_obstacles, human_model, human_model_params,
+            human_groups, human_group_params: the task's arguments, the fields of
                 `TaskConfig` (documented there).
             random: seed or RandomState of the task (train-phase stream).
             config: a `TaskConfig` to use instead of the separate arguments (which must then
@@ -388,6 +452,8 @@ class CrowdNavTask(base.Task):
             reward_params=reward_params, phase=phase, case=case, time_limit=time_limit,
             control_timestep=control_timestep, scene_params=scene_params,
             orca_precision=orca_precision, obstacles=obstacles, max_obstacles=max_obstacles,
+            human_model=human_model, human_model_params=human_model_params,
+            human_groups=human_groups, human_group_params=human_group_params,
         )
         if config is None:
             config = TaskConfig(**given)
@@ -397,7 +463,7 @@ class CrowdNavTask(base.Task):
         else:
             defaults = TaskConfig()
             changed = sorted(k for k, v in given.items()
-                             if ((v is not None) if k == "obstacles"
+                             if ((v is not None) if k in _NONE_DEFAULTS
                                  else v != getattr(defaults, k)))
             if changed:
                 raise validation.ArgumentError(
@@ -442,6 +508,8 @@ class CrowdNavTask(base.Task):
                                 "(`TaskConfig.resolved_scene_params`).")
     orca_precision = property(lambda self: self.config.orca_precision,
                               doc="The humans' ORCA arithmetic (`TaskConfig.orca_precision`).")
+    human_model = property(lambda self: self.config.human_model,
+                           doc="How the humans move (`TaskConfig.human_model`).")
     max_obstacles = property(lambda self: self.config.obstacle_bodies,
                              doc="Pillars in the model (`TaskConfig.obstacle_bodies`).")
 
@@ -534,10 +602,14 @@ class CrowdNavTask(base.Task):
         physics.set_goal_markers(goals)
         physics.set_agent_states(positions, np.zeros_like(positions))
         physics.set_agent_velocity_commands(np.zeros_like(positions))
-        self.crowd_policy = HumanCrowdPolicy(
-            radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
-            self.control_timestep, self.orca_precision, obstacles=self._obstacles,
-        )
+        if self.human_model == "orca":
+            physics.set_substep_controller(None)
+            self.crowd_policy = HumanCrowdPolicy(
+                radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
+                self.control_timestep, self.orca_precision, obstacles=self._obstacles,
+            )
+        else:
+            self.crowd_policy = self._start_force_crowd(physics, positions)
         self.human_arrival_times = np.full(self.max_humans, np.nan)
         # The episode's arrays as one scene of the rules' (N, ...) arrays.
         self._scene = (self._radii[None], self.human_mask[None], self._obstacles[None],
@@ -549,7 +621,7 @@ class CrowdNavTask(base.Task):
         self.last_step = None
         self._human_overrides: dict[int, np.ndarray] = {}
         self._human_commands = self._apply_overrides(
-            self.crowd_policy.velocities(positions, np.zeros_like(positions)))
+            self._crowd_velocities(positions, np.zeros_like(positions)))
 
     # -- dynamics ---------------------------------------------------------------------------
     @property
@@ -609,8 +681,55 @@ class CrowdNavTask(base.Task):
             human_commands=self._human_commands,
             obstacle_distance=float(out.obstacle_distance[0]),
         )
+        if self.human_model == "hsfm" and self.dynamics == "kinematic":
+            physics.set_human_headings(self.crowd_policy.headings[0])
         self._human_commands = self._apply_overrides(
-            self.crowd_policy.velocities(path[-1], physics.agent_velocities()))
+            self._crowd_velocities(path[-1], physics.agent_velocities()))
+
+    # -- the force models' humans ------------------------------------------------------------
+    def _start_force_crowd(self, physics: Physics, positions) -> ForceCrowd:
+        """The episode's force-model crowd (one per physics model), set to the scene."""
+        key = id(physics.model.ptr)
+        cached = self.__dict__.get("_force_crowd")
+        if cached is None or cached[0] != key:
+            cached = (key, make_crowd(self.config, 1, physics.model.ptr))
+            self.__dict__["_force_crowd"] = cached
+        crowd = cached[1]
+        crowd.set_scenes([0], self._radii[None], self._v_prefs[None], self._goals[None],
+                         self.human_mask[None], self._obstacles[None], positions=positions[None])
+        physics.set_human_headings(crowd.headings[0])
+        physics.set_substep_controller(self._push_humans if crowd.drives_forces else None)
+        return crowd
+
+    def _crowd_velocities(self, positions, velocities) -> np.ndarray:
+        """(H, 2) the crowd's commands for the step from (1 + H, 2) agent states."""
+        if self.human_model == "orca":
+            return self.crowd_policy.velocities(positions, velocities)
+        return self.crowd_policy.velocities(positions[None], velocities[None])[0]
+
+    def _push_humans(self, physics: Physics) -> None:
+        """Sets the force-model humans' motor controls from the current state (before each
+        physics step, dynamic mode). A human driven by `set_human_velocity` is pushed as its
+        velocity servo would push it (``kv (v - v_cmd)``, force-limited by its motors)."""
+        layout = physics._layout()
+        data = physics.data.ptr
+        pos = data.qpos[layout["qpos"]].reshape(1, -1, 2)
+        vel = data.qvel[layout["qvel"]].reshape(1, -1, 2)
+        crowd = self.crowd_policy
+        if crowd.headed:
+            u = crowd.controls(pos, vel, data.qpos[layout["yaw_qpos"]][None],
+                               data.qvel[layout["yaw_qvel"]][None])[0]
+            data.ctrl[layout["yaw_ctrl"]] = u[:, 2]
+        else:
+            u = crowd.controls(pos, vel)[0]
+        if self._human_overrides:
+            body = arena.HUMAN_BODY
+            u = u.copy()
+            limit = body.mass * body.max_accel
+            for index, command in self._human_overrides.items():
+                force = body.mass / body.servo_time_constant * (command - vel[0, index + 1])
+                u[index, :2] = np.clip(force, -limit, limit)
+        data.ctrl[layout["human_ctrl"]] = u[:, :2].reshape(-1)
 
     def run_humans_to_goals(self, physics: Physics, max_time: float = 1000.0) -> np.ndarray:
         """Simulates on after the episode until every human has reached its goal.
@@ -626,8 +745,19 @@ class CrowdNavTask(base.Task):
         max_time = validation.real("max_time", max_time, minimum=0.0)
         while (np.isnan(self.human_arrival_times[self.human_mask]).any()
                and physics.time() < max_time - 1e-9):
-            self.advance(physics, self.crowd_policy.robot_velocity)
+            self.advance(physics, self._continuation_velocity(physics))
         return self.human_arrival_times.copy()
+
+    def _continuation_velocity(self, physics: Physics) -> np.ndarray:
+        """The robot's ORCA velocity towards its goal after the episode (with force-model
+        humans, from an ORCA view of the current state that sees every human)."""
+        if self.human_model == "orca":
+            return self.crowd_policy.robot_velocity
+        view = HumanCrowdPolicy(self._radii, self._v_prefs, self._goals, self.human_mask,
+                                True, self.control_timestep, self.orca_precision,
+                                obstacles=self._obstacles)
+        view.velocities(physics.agent_positions(), physics.agent_velocities())
+        return view.robot_velocity
 
     def advance(self, physics: Physics, action) -> StepInfo:
         """One control step outside dm_control's episode bookkeeping: no time limit, no

@@ -132,12 +132,16 @@ class Robot:
         radii: (N,) robot radii (m), or a scalar.
         seen_by: (N, A) weights >= 0 of the robot repulsion on each agent (1: the agent
             reacts to the robot as to any agent, 0: it ignores the robot), or a scalar.
+        space_scale: (N, A) factors > 0 on each agent's personal space towards the robot, or
+            a scalar: the robot repulsion is evaluated at the centre distance divided by it
+            (2: the agent keeps twice the distance it would keep from an agent; 1: the same).
     """
 
     positions: np.ndarray
     velocities: np.ndarray
     radii: np.ndarray | float = 0.3
     seen_by: np.ndarray | float = 1.0
+    space_scale: np.ndarray | float = 1.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -220,12 +224,14 @@ def _obstacle_push(px, py, qx, qy, clearance_offset, strength, decay):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _force_terms(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rseen, has_robot,
+def _force_terms(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rseen, rspace,
+                 has_robot,
                  discs, disc_mask, segs, seg_mask, labels, use_groups, prm, gprm, out):
     """Fills ``out`` (N, A, N_TERMS, 2) with every force term (see the module docstring).
 
     Arrays: ``pos, vel, goal`` (N, A, 2); ``radius, vpref`` (N, A); ``active`` (N, A) bool;
-    ``rpos, rvel`` (N, 2), ``rrad`` (N,), ``rseen`` (N, A) (read only if ``has_robot``);
+    ``rpos, rvel`` (N, 2), ``rrad`` (N,), ``rseen``, ``rspace`` (N, A) (read only if
+    ``has_robot``);
     ``discs`` (N, M, 3), ``disc_mask`` (N, M); ``segs`` (N, K, 4), ``seg_mask`` (N, K);
     ``labels`` (N, A) int64 (read only if ``use_groups``; < 0: no group); ``prm``, ``gprm``
     the vectors of ``SocialForceParams`` and ``GroupParams``. All float64, C-contiguous.
@@ -278,7 +284,13 @@ def _force_terms(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rseen,
                     out[s, j, T_CONTACT, 1] -= ay
             # Robot repulsion.
             if has_robot and rseen[s, i] != 0.0:
-                ax, ay = _moussaid_pair(px, py, vx, vy, rpos[s, 0], rpos[s, 1], rvel[s, 0],
+                qx = rpos[s, 0]
+                qy = rpos[s, 1]
+                space = rspace[s, i]
+                if space != 1.0:  # personal space x space: the robot seems that much closer
+                    qx = px + (qx - px) / space
+                    qy = py + (qy - py) / space
+                ax, ay = _moussaid_pair(px, py, vx, vy, qx, qy, rvel[s, 0],
                                         rvel[s, 1], strength, lam, gamma, n_exp, n_prime)
                 out[s, i, T_ROBOT, 0] = rseen[s, i] * ax
                 out[s, i, T_ROBOT, 1] = rseen[s, i] * ay
@@ -441,14 +453,19 @@ def _finite_non_negative(arr) -> bool:
 
 
 @numba.njit(cache=True)
-def _scene_values_ok(pos, vel, goal, rad, vpref, rpos, rvel, rrad, rseen, discs, segs) -> bool:
-    """Whether every value of a scene is finite and every radius, speed and weight >= 0."""
+def _scene_values_ok(pos, vel, goal, rad, vpref, rpos, rvel, rrad, rseen, rspace, discs,
+                     segs) -> bool:
+    """Whether every value of a scene is finite, every radius, speed and weight >= 0 and
+    every space scale > 0."""
     if not (_finite(pos) and _finite(vel) and _finite(goal) and _finite(rpos)
             and _finite(rvel) and _finite(discs) and _finite(segs)):
         return False
     if not (_finite_non_negative(rad) and _finite_non_negative(vpref)
             and _finite_non_negative(rrad) and _finite_non_negative(rseen)):
         return False
+    for x in rspace.ravel():
+        if not (math.isfinite(x) and x > 0.0):
+            return False
     for k in range(discs.shape[1]):
         for s in range(discs.shape[0]):
             if discs[s, k, 2] < 0.0:
@@ -472,7 +489,7 @@ def _check_values(finite: list, non_negative: list) -> None:
 class SceneArrays(NamedTuple):
     """The validated, C-contiguous float64 (bool, int64) arrays of N scenes, as the kernels
     read them (:func:`prepare_scene`). A simulator may update ``pos``, ``vel``, ``goal``,
-    ``vpref``, ``active``, ``rpos``, ``rvel`` and ``rseen`` in place between
+    ``vpref``, ``active``, ``rpos``, ``rvel``, ``rseen`` and ``rspace`` in place between
     :func:`scene_forces` calls (keeping shapes, dtypes and valid values)."""
 
     pos: np.ndarray
@@ -485,6 +502,7 @@ class SceneArrays(NamedTuple):
     rvel: np.ndarray
     rrad: np.ndarray
     rseen: np.ndarray
+    rspace: np.ndarray
     has_robot: bool
     discs: np.ndarray
     disc_mask: np.ndarray
@@ -516,6 +534,7 @@ def _prepare(positions, velocities, goals, radii, v_pref, active, robot, obstacl
         rpos = rvel = np.zeros((n, 2))
         rrad = np.zeros(n)
         rseen = np.zeros((n, a))
+        rspace = np.ones((n, a))
     else:
         if not isinstance(robot, Robot):
             raise ValueError(f"robot must be a Robot or None, got {robot!r}")
@@ -523,6 +542,7 @@ def _prepare(positions, velocities, goals, radii, v_pref, active, robot, obstacl
         rvel = _float_array("robot.velocities", robot.velocities, (n, 2))
         rrad = _float_array("robot.radii", robot.radii, (n,))
         rseen = _float_array("robot.seen_by", robot.seen_by, (n, a))
+        rspace = _float_array("robot.space_scale", robot.space_scale, (n, a))
 
     if obstacles is None:
         discs, disc_mask = np.zeros((n, 0, 3)), np.zeros((n, 0), dtype=np.bool_)
@@ -534,7 +554,8 @@ def _prepare(positions, velocities, goals, radii, v_pref, active, robot, obstacl
                                            "obstacles.disc_mask", obstacles.disc_mask, n, 3)
         segs, seg_mask = _obstacle_array("obstacles.segments", obstacles.segments,
                                          "obstacles.segment_mask", obstacles.segment_mask, n, 4)
-    if not _scene_values_ok(pos, vel, goal, rad, vpref, rpos, rvel, rrad, rseen, discs, segs):
+    if not _scene_values_ok(pos, vel, goal, rad, vpref, rpos, rvel, rrad, rseen, rspace, discs,
+                            segs):
         _check_values(
             [("positions", pos), ("velocities", vel), ("goals", goal), ("robot.positions", rpos),
              ("robot.velocities", rvel), ("obstacles.discs", discs),
@@ -542,6 +563,10 @@ def _prepare(positions, velocities, goals, radii, v_pref, active, robot, obstacl
             [("radii", rad), ("v_pref", vpref), ("robot.radii", rrad), ("robot.seen_by", rseen),
              ("obstacles.discs radii", discs[..., 2])],
         )
+        if not (rspace > 0.0).all():
+            idx = tuple(int(k) for k in np.argwhere(~(rspace > 0.0))[0])
+            raise ValueError(f"robot.space_scale must be > 0, got {float(rspace[idx])!r} at "
+                             f"{idx}")
         raise AssertionError("unreachable: a value failed the compiled check")  # pragma: no cover
 
     if groups is None:
@@ -554,8 +579,9 @@ def _prepare(positions, velocities, goals, radii, v_pref, active, robot, obstacl
             labels = np.ascontiguousarray(np.broadcast_to(raw, (n, a)), dtype=np.int64)
         except ValueError:
             raise ValueError(f"groups must have shape {(n, a)}, got {raw.shape}") from None
-    return SceneArrays(pos, vel, goal, rad, vpref, act, rpos, rvel, rrad, rseen, robot is not None,
-                  discs, disc_mask, segs, seg_mask, labels, groups is not None)
+    return SceneArrays(pos, vel, goal, rad, vpref, act, rpos, rvel, rrad, rseen, rspace,
+                       robot is not None, discs, disc_mask, segs, seg_mask, labels,
+                       groups is not None)
 
 
 def _obstacle_array(name, value, mask_name, mask, n, width):

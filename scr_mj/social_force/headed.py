@@ -175,8 +175,8 @@ def _headed_controls(theta, vb, omega, active, terms, prm, hprm, body, angular, 
 
 @numba.njit(cache=True, error_model="numpy")
 def _hsfm_integrate(pos, theta, vb, omega, goal, radius, vpref, active, rpos, rvel, rrad,
-                    rseen, has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups, prm,
-                    gprm, hprm, n_sub, h, terms, wvel, body, angular, world):
+                    rseen, rspace, has_robot, discs, disc_mask, segs, seg_mask, labels,
+                    use_groups, prm, gprm, hprm, n_sub, h, terms, wvel, body, angular, world):
     """Advances ``pos``, ``theta``, ``vb``, ``omega`` in place by ``n_sub`` sub-steps of ``h``;
     ``terms``, ``wvel``, ``body``, ``angular``, ``world`` are scratch arrays."""
     factor = prm[_P_VMAX_FACTOR]
@@ -185,8 +185,8 @@ def _hsfm_integrate(pos, theta, vb, omega, goal, radius, vpref, active, rpos, rv
     for _ in range(n_sub):
         _world_velocities(theta, vb, active, wvel)
         _force_terms(pos, wvel, goal, radius, vpref, active, robot, rvel, rrad, rseen,
-                     has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups, prm,
-                     gprm, terms)
+                     rspace, has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups,
+                     prm, gprm, terms)
         _headed_controls(theta, vb, omega, active, terms, prm, hprm, body, angular, world)
         for s in range(n_scenes):
             for i in range(n_agents):

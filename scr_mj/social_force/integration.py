@@ -111,9 +111,9 @@ def _cap_speed(vx, vy, vmax):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _sfm_integrate(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rseen, has_robot,
-                   discs, disc_mask, segs, seg_mask, labels, use_groups, prm, gprm, n_sub, h,
-                   terms):
+def _sfm_integrate(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rseen, rspace,
+                   has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups, prm, gprm,
+                   n_sub, h, terms):
     """Advances ``pos`` and ``vel`` (N, A, 2) in place by ``n_sub`` sub-steps of ``h``;
     arguments as in ``forces._force_terms`` (``terms``: (N, A, N_TERMS, 2) scratch)."""
     factor = prm[_P_VMAX_FACTOR]
@@ -121,8 +121,8 @@ def _sfm_integrate(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rsee
     n_scenes, n_agents = active.shape
     for _ in range(n_sub):
         _force_terms(pos, vel, goal, radius, vpref, active, robot, rvel, rrad, rseen,
-                     has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups, prm,
-                     gprm, terms)
+                     rspace, has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups,
+                     prm, gprm, terms)
         for s in range(n_scenes):
             for i in range(n_agents):
                 if not active[s, i]:
