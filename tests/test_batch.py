@@ -338,3 +338,25 @@ def test_each_scenes_model_is_the_single_tasks(task_name):
         for field in ("geom_size", "geom_rbound", "geom_aabb", "body_pos", "site_pos"):
             assert np.array_equal(getattr(single, field), getattr(batched, field)), (i, field)
         assert np.array_equal(env.physics.data.qpos, sim._physics.data(i).qpos)
+
+
+EXACT_FORCE_MODELS = [
+    # (task, N, threads, steps, task arguments): the Social Force models' crowds
+    ("circle_crossing", 7, 2, 40, dict(random=11)),
+    ("circle_crossing_pillars", 5, 2, 40, dict(random=12)),
+    ("circle_crossing_invisible", 5, 1, 30, dict(random=13)),
+    ("mixed", 5, 2, 40, dict(random=14, time_limit=6.0, human_groups=2)),
+]
+
+
+@pytest.mark.parametrize("human_model", ["sfm", "hsfm"])
+@pytest.mark.parametrize("dynamics", ["kinematic", "dynamic"])
+@pytest.mark.parametrize(("task_name", "n", "threads", "steps", "kwargs"), EXACT_FORCE_MODELS)
+def test_each_scene_is_the_single_task_bit_for_bit_with_force_models(
+        task_name, n, threads, steps, kwargs, dynamics, human_model):
+    kwargs = dict(kwargs, dynamics=dynamics, human_model=human_model)
+    sim = Batch(task_name, n, task_kwargs=kwargs, threads=threads)
+    episodes = _record(sim, steps, seed=10 * n)
+    compared, ended = _replay(task_name, episodes, kwargs)
+    assert compared == n * steps
+    assert ended > 0

@@ -14,6 +14,11 @@ Two backends with one interface (`positions`, `velocities`, `time`, `reset`, `st
 
 `step` returns the agents' positions at the start and after every physics substep, which the
 task's rules need for the minimum distance over the whole step, and which scenes failed.
+
+With force-model humans (`scr_mj.social_force.crowd.ForceCrowd` in dynamic mode) `step` takes
+the crowd and sets the humans' motor controls from the current state before every physics
+step, as the single task's `Physics.step` does: the batch is then stepped one physics step at
+a time.
 """
 
 from __future__ import annotations
@@ -33,6 +38,15 @@ def _slice(indices) -> slice:
     if not (len(indices) and np.all(np.diff(indices) == 1)):
         raise ValueError(f"agent joints/actuators are not consecutive: {indices.tolist()}")
     return slice(int(indices[0]), int(indices[-1]) + 1)
+
+
+def _index(indices):
+    """A slice for consecutive `indices`, else the index array (the headed humans' yaw
+    joints sit between their slide joints)."""
+    indices = np.asarray(indices)
+    if len(indices) and np.all(np.diff(indices) == 1):
+        return slice(int(indices[0]), int(indices[-1]) + 1)
+    return indices
 
 
 class StepFailures:
@@ -72,16 +86,18 @@ class KinematicPhysics:
         self.time = np.zeros(n)
         self._paths = np.empty((n, self.substeps + 1, a, 2))
 
-    def reset(self, ids, positions, radii, goals, obstacles) -> None:
-        """Starts scenes `ids` at rest at `positions` (k, A, 2) at time 0 (`radii`, `goals`
-        and `obstacles` are the dynamic backend's model values; kinematics needs none)."""
+    def reset(self, ids, positions, radii, goals, obstacles, headings=None) -> None:
+        """Starts scenes `ids` at rest at `positions` (k, A, 2) at time 0 (`radii`, `goals`,
+        `obstacles` and `headings` are the dynamic backend's model values; kinematics needs
+        none)."""
         self.positions[ids] = positions
         self.velocities[ids] = 0.0
         self.time[ids] = 0.0
 
-    def step(self, commands: np.ndarray) -> tuple[np.ndarray, StepFailures]:
+    def step(self, commands: np.ndarray, crowd=None) -> tuple[np.ndarray, StepFailures]:
         """Advances every scene one control step at velocity commands (N, A, 2); returns the
-        (N, S + 1, A, 2) positions along the step and the failures."""
+        (N, S + 1, A, 2) positions along the step and the failures (`crowd`: unused, the
+        kinematic humans move at their commands)."""
         failures = StepFailures(len(commands))
         outside = ((commands < self._ctrl_low) | (commands > self._ctrl_high)).any(axis=(1, 2))
         for scene in np.flatnonzero(outside):
@@ -116,15 +132,23 @@ class DynamicPhysics:
         self.substeps = int(substeps)
         self.mj = mjb.Batch(model, n, threads)
         qpos, qvel = self.mj.bind("qpos"), self.mj.bind("qvel")
-        q = _slice(layout["qpos"])
+        q = _index(layout["qpos"])
         self._q = q
-        self.positions = qpos[:, q].reshape(n, a, 2)  # views of the state rows
-        self.velocities = qvel[:, q].reshape(n, a, 2)
-        if not (np.shares_memory(self.positions, qpos) and np.shares_memory(self.velocities, qvel)):
+        self._qv = _index(layout["qvel"])
+        # Consecutive joints: views of the state rows; the headed humans' (yaw joints between
+        # their slides): copies, refreshed after every change of the state.
+        self._views = isinstance(q, slice) and isinstance(self._qv, slice)
+        self.positions = qpos[:, q].reshape(n, a, 2)
+        self.velocities = qvel[:, self._qv].reshape(n, a, 2)
+        if self._views and not (np.shares_memory(self.positions, qpos)
+                                and np.shares_memory(self.velocities, qvel)):
             raise ValueError("the agents' joints are not the model's consecutive joints")
+        self._yaw_q, self._yaw_v = layout["yaw_qpos"], layout["yaw_qvel"]
         self._qpos, self._qvel = qpos, qvel
         self._ctrl = self.mj.bind("ctrl")
-        self._c = _slice(layout["ctrl"])
+        self._c = _index(layout["ctrl"])
+        self._human_c = _index(layout["ctrl"][2:])
+        self._yaw_c = layout["yaw_ctrl"]
         self.time = self.mj.bind("time")
         # Per-scene model values: the fields the single task's Physics writes at a reset.
         self._fields = {name: self.mj.expand(name) for name in
@@ -135,12 +159,20 @@ class DynamicPhysics:
         self.mj.reset(np.array([0]), stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._reset_row = self.mj.state[0].copy()
         self._record = {"qpos": np.empty((n, self.substeps, model.nq))}
+        self._record_one = {"qpos": np.empty((n, 1, model.nq))}
         self._paths = np.empty((n, self.substeps + 1, a, 2))
 
-    def reset(self, ids, positions, radii, goals, obstacles) -> None:
+    def _sync(self) -> None:
+        """Refreshes the agents' position and velocity copies from the state rows."""
+        if not self._views:
+            n = len(self.positions)
+            self.positions[:] = self._qpos[:, self._q].reshape(n, -1, 2)
+            self.velocities[:] = self._qvel[:, self._qv].reshape(n, -1, 2)
+
+    def reset(self, ids, positions, radii, goals, obstacles, headings=None) -> None:
         """Starts scenes `ids` (sorted) at rest at `positions` (k, A, 2), time 0, with agent
         `radii` (k, A), goal markers `goals` (k, A, 2) and pillars `obstacles` (k, M_max, 3) in
-        their models."""
+        their models; `headings` (k, H): the headed humans' start yaw angles."""
         ids = np.asarray(ids)
         f, layout = self._fields, self._layout
         # The scenes' rows of the per-simulation model fields, written as the single task
@@ -153,12 +185,21 @@ class DynamicPhysics:
         for name, value in f.items():
             value[ids] = getattr(model, name)
         self.mj.state[ids] = self._reset_row
-        self._qpos[ids, self._q] = np.asarray(positions).reshape(len(ids), -1)
+        if self._views:
+            self._qpos[ids, self._q] = np.asarray(positions).reshape(len(ids), -1)
+        else:
+            self._qpos[np.ix_(ids, self._q)] = np.asarray(positions).reshape(len(ids), -1)
+        if headings is not None and len(self._yaw_q):
+            self._qpos[np.ix_(ids, self._yaw_q)] = headings
+        self._sync()
 
-    def step(self, commands: np.ndarray) -> tuple[np.ndarray, StepFailures]:
+    def step(self, commands: np.ndarray, crowd=None) -> tuple[np.ndarray, StepFailures]:
         """Advances every scene one control step with servo commands (N, A, 2); returns the
         (N, S + 1, A, 2) positions along the step and the failures (scenes where MuJoCo raised,
-        which kept their state, or whose warning counters rose, which stopped there)."""
+        which kept their state, or whose warning counters rose, which stopped there).
+
+        `crowd`: a force-model crowd whose ``controls`` set the humans' motors before every
+        physics step (None: the commands hold for the whole step)."""
         n = len(commands)
         failures = StepFailures(n)
         self._ctrl[:, self._c] = commands.reshape(n, -1)
@@ -166,10 +207,14 @@ class DynamicPhysics:
         paths[:, 0] = self.positions
         warnings = self.mj.warning[:, :, 1].copy()
         try:
-            self.mj.rollout(self.substeps, record=("qpos",), out=self._record)
+            if crowd is None:
+                self.mj.rollout(self.substeps, record=("qpos",), out=self._record)
+            else:
+                self._force_steps(crowd)
         except mjb.SimulationError as error:
             for scene in error.ids:
                 failures.add(scene, f"MuJoCo raised: {self.mj.error(int(scene))}")
+        self._sync()
         risen = self.mj.warning[:, :, 1] > warnings
         for scene in np.flatnonzero(risen.any(axis=1)):
             names = [mujoco.mjtWarning(w).name for w in np.flatnonzero(risen[scene])]
@@ -177,6 +222,23 @@ class DynamicPhysics:
                                 f"{self.time[scene]:.3f} s")
         paths[:, 1:] = self._record["qpos"][:, :, self._q].reshape(paths[:, 1:].shape)
         return paths, failures
+
+    def _force_steps(self, crowd) -> None:
+        """The control step one physics step at a time, the humans' motors set before each
+        from the crowd's forces at the current state (recording qpos as `rollout` does)."""
+        record, one = self._record["qpos"], self._record_one
+        for k in range(self.substeps):
+            if k:
+                self._sync()
+            if crowd.headed:
+                u = crowd.controls(self.positions, self.velocities,
+                                   self._qpos[:, self._yaw_q], self._qvel[:, self._yaw_v])
+                self._ctrl[:, self._yaw_c] = u[:, :, 2]
+            else:
+                u = crowd.controls(self.positions, self.velocities)
+            self._ctrl[:, self._human_c] = u[:, :, :2].reshape(len(u), -1)
+            self.mj.rollout(1, record=("qpos",), out=one)
+            record[:, k] = one["qpos"][:, 0]
 
     def model(self, scene: int) -> mujoco.MjModel:
         """A copy of scene `scene`'s model (its radii, pillars and goal markers), e.g. to

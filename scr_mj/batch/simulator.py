@@ -9,8 +9,10 @@ A control step of all N scenes, each stage one call over the scene axis:
    ``kinematic``: velocities held, ``p += v * dt``);
 3. the step's outcome by the task's rules (`scr_mj.rules.step_outcomes`): distances over the
    step, arrivals, reward terms, events;
-4. the human stage: every scene's humans' next velocities in one ORCA call
-   (`scr_mj.humans.OrcaCrowd`);
+4. the human stage: every scene's humans' next velocities in one call of the task's crowd
+   (`scr_mj.tasks.make_crowd`: ORCA's `scr_mj.humans.OrcaCrowd`, or a Social Force model's
+   `scr_mj.social_force.crowd.ForceCrowd`, whose forces the dynamic physics sets before every
+   physics step of stage 2);
 5. observations (`scr_mj.rules.states`); scenes whose episode ended report it and start their
    next case (auto-reset).
 
@@ -27,7 +29,7 @@ import typing
 import numpy as np
 from dm_control.rl import control
 
-from scr_mj import humans, rewards, rules, scenes
+from scr_mj import rewards, rules, scenes
 from scr_mj import tasks as _tasks
 
 from .physics import DynamicPhysics, KinematicPhysics
@@ -189,9 +191,11 @@ class Batch:
             self._physics = DynamicPhysics(model, n, a, substeps, threads)
         else:
             self._physics = KinematicPhysics(model, n, a, substeps)
-        # The human stage: the next velocity commands of every scene's humans.
-        self._humans = humans.OrcaCrowd(n, h, task.robot_visible, task.control_timestep,
-                                        task.orca_precision, num_obstacles=m)
+        # The human stage: the next velocity commands of every scene's humans (ORCA, or a
+        # force model's crowd, whose forces the dynamic physics applies at every physics step).
+        self._humans = _tasks.make_crowd(task.config, n, model)
+        self._force_model = task.human_model != "orca"
+        self._pushing = self._humans if getattr(self._humans, "drives_forces", False) else None
         self._human_commands = np.zeros((n, h, 2))
         # Per-scene episode constants (set at the scene's reset).
         self._goals = np.zeros((n, a, 2))
@@ -299,10 +303,17 @@ class Batch:
         self._obstacle_mask[ids] = arrays.obstacle_mask
         self._observed_obstacles[ids] = 0.0
         self._observed_obstacles[ids, :self._num_obstacles] = arrays.obstacles
+        if self._force_model:
+            self._humans.set_scenes(ids, arrays.radii, arrays.v_prefs, arrays.goals,
+                                    arrays.human_mask, arrays.obstacles,
+                                    positions=arrays.positions)
+            headings = self._humans.headings[ids]
+        else:
+            self._humans.set_scenes(ids, arrays.radii, arrays.v_prefs, arrays.goals,
+                                    arrays.human_mask, arrays.obstacles)
+            headings = None
         self._physics.reset(ids, arrays.positions, arrays.radii, arrays.goals,
-                            arrays.model_obstacles)
-        self._humans.set_scenes(ids, arrays.radii, arrays.v_prefs, arrays.goals,
-                                arrays.human_mask, arrays.obstacles)
+                            arrays.model_obstacles, headings)
         self._human_commands[ids] = self._humans.velocities(
             arrays.positions, np.zeros_like(arrays.positions), ids=ids)
         self._arrival_times[ids] = np.nan
@@ -368,7 +379,7 @@ class Batch:
         commands[:, 0] = robot_commands
         commands[:, 1:] = self._human_commands
         speeds_before = rules.speeds(p.velocities[:, 0])
-        paths, failures = p.step(commands)
+        paths, failures = p.step(commands, self._pushing)
         out = rules.step_outcomes(
             paths, self._radii, self._human_mask, self._obstacles, self._obstacle_radii,
             self._goals, self._arrival_times, p.time, task.time_limit, speeds_before,
