@@ -132,7 +132,7 @@ class Physics(mujoco.Physics):
         e = arena.agent_elements(self.model.ptr)
         return dict(e, num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
                     qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]),
-                    human_ctrl=_as_slice(e["ctrl"][2:]))
+                    qpos_index=e["qpos"], qvel_index=e["qvel"], ctrl_index=e["ctrl"])
 
     def set_substep_controller(self, controller) -> None:
         """Calls ``controller(physics)`` before every physics step of `step` (e.g. to set
@@ -698,6 +698,12 @@ class CrowdNavTask(base.Task):
         crowd.set_scenes([0], self._radii[None], self._v_prefs[None], self._goals[None],
                          self.human_mask[None], self._obstacles[None], positions=positions[None])
         physics.set_human_headings(crowd.headings[0])
+        if crowd.drives_forces:
+            layout, data = physics._layout(), physics.data.ptr
+            crowd.bind(data.qpos.reshape(1, -1), data.qvel.reshape(1, -1),
+                       data.ctrl.reshape(1, -1), layout["qpos_index"], layout["qvel_index"],
+                       layout["ctrl_index"][2:], layout["yaw_qpos"], layout["yaw_qvel"],
+                       layout["yaw_ctrl"])
         physics.set_substep_controller(self._push_humans if crowd.drives_forces else None)
         return crowd
 
@@ -710,26 +716,18 @@ class CrowdNavTask(base.Task):
     def _push_humans(self, physics: Physics) -> None:
         """Sets the force-model humans' motor controls from the current state (before each
         physics step, dynamic mode). A human driven by `set_human_velocity` is pushed as its
-        velocity servo would push it (``kv (v - v_cmd)``, force-limited by its motors)."""
-        layout = physics._layout()
-        data = physics.data.ptr
-        pos = data.qpos[layout["qpos"]].reshape(1, -1, 2)
-        vel = data.qvel[layout["qvel"]].reshape(1, -1, 2)
-        crowd = self.crowd_policy
-        if crowd.headed:
-            u = crowd.controls(pos, vel, data.qpos[layout["yaw_qpos"]][None],
-                               data.qvel[layout["yaw_qvel"]][None])[0]
-            data.ctrl[layout["yaw_ctrl"]] = u[:, 2]
-        else:
-            u = crowd.controls(pos, vel)[0]
+        velocity servo would push it (``kv (v_cmd - v)``, force-limited by its motors)."""
+        self.crowd_policy.push()
         if self._human_overrides:
+            layout = physics._layout()
+            data = physics.data.ptr
             body = arena.HUMAN_BODY
-            u = u.copy()
             limit = body.mass * body.max_accel
             for index, command in self._human_overrides.items():
-                force = body.mass / body.servo_time_constant * (command - vel[0, index + 1])
-                u[index, :2] = np.clip(force, -limit, limit)
-        data.ctrl[layout["human_ctrl"]] = u[:, :2].reshape(-1)
+                axes = slice(2 * index + 2, 2 * index + 4)
+                velocity = data.qvel[layout["qvel_index"][axes]]
+                force = body.mass / body.servo_time_constant * (command - velocity)
+                data.ctrl[layout["ctrl_index"][axes]] = np.clip(force, -limit, limit)
 
     def run_humans_to_goals(self, physics: Physics, max_time: float = 1000.0) -> np.ndarray:
         """Simulates on after the episode until every human has reached its goal.

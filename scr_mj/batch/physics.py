@@ -147,8 +147,7 @@ class DynamicPhysics:
         self._qpos, self._qvel = qpos, qvel
         self._ctrl = self.mj.bind("ctrl")
         self._c = _index(layout["ctrl"])
-        self._human_c = _index(layout["ctrl"][2:])
-        self._yaw_c = layout["yaw_ctrl"]
+        self._bound = None  # the crowd bound to the simulations' arrays
         self.time = self.mj.bind("time")
         # Per-scene model values: the fields the single task's Physics writes at a reset.
         self._fields = {name: self.mj.expand(name) for name in
@@ -226,17 +225,15 @@ class DynamicPhysics:
     def _force_steps(self, crowd) -> None:
         """The control step one physics step at a time, the humans' motors set before each
         from the crowd's forces at the current state (recording qpos as `rollout` does)."""
+        if self._bound is not crowd:
+            layout = self._layout
+            crowd.bind(self._qpos, self._qvel, self._ctrl, layout["qpos"], layout["qvel"],
+                       layout["ctrl"][2:], layout["yaw_qpos"], layout["yaw_qvel"],
+                       layout["yaw_ctrl"])
+            self._bound = crowd
         record, one = self._record["qpos"], self._record_one
         for k in range(self.substeps):
-            if k:
-                self._sync()
-            if crowd.headed:
-                u = crowd.controls(self.positions, self.velocities,
-                                   self._qpos[:, self._yaw_q], self._qvel[:, self._yaw_v])
-                self._ctrl[:, self._yaw_c] = u[:, :, 2]
-            else:
-                u = crowd.controls(self.positions, self.velocities)
-            self._ctrl[:, self._human_c] = u[:, :, :2].reshape(len(u), -1)
+            crowd.push()
             self.mj.rollout(1, record=("qpos",), out=one)
             record[:, k] = one["qpos"][:, 0]
 

@@ -14,7 +14,7 @@ import re
 from collections.abc import Callable, Iterable
 
 from scr_mj import scenes
-from scr_mj.arena import DYNAMICS_MODES
+from scr_mj.arena import DYNAMICS_MODES, HUMAN_MODELS
 from scr_mj.numeric import (
     FINITE,
     NONNEGATIVE,
@@ -156,6 +156,20 @@ def dynamics_option(p, default: str | None = "dynamic") -> None:
                    help="physics: dynamic (agents are bodies driven by velocity servos, "
                         "pushing each other) or kinematic (positions follow p += v dt, overlaps "
                         "detected geometrically, as CrowdNav)")
+
+
+def human_model_option(p) -> None:
+    """Adds ``--human-model``."""
+    p.add_argument("--human-model", default="orca", choices=HUMAN_MODELS,
+                   help="how the humans move: orca (CrowdNav's ORCA humans), sfm (the Social "
+                        "Force Model) or hsfm (the headed Social Force Model); see "
+                        "docs/human-models.md")
+
+
+def human_model_kwargs(args) -> dict:
+    """The task arguments of ``--human-model`` (none for the default, ORCA)."""
+    model = getattr(args, "human_model", "orca")
+    return {} if model == "orca" else {"human_model": model}
 
 
 def add_parser(subparsers, name: str, run: Callable | None,

@@ -14,6 +14,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--case", type=cli_args.nonnegative_int, default=0,
                    help="the case (seeded scene) of the phase")
     cli_args.dynamics_option(p)
+    cli_args.human_model_option(p)
 
 
 def _straight_to_goal(observation) -> np.ndarray:
@@ -29,10 +30,12 @@ def run(args) -> int:
 
     env = load(args.task, task_kwargs={
         "phase": args.phase, "case": args.case, "dynamics": args.dynamics,
+        **cli_args.human_model_kwargs(args),
     })
     timestep = env.reset()
     task = env.task
     print(f"task {args.task}, phase {args.phase}, case {task.case}, dynamics {args.dynamics}, "
+          f"humans: {task.human_model}, "
           f"{int(timestep.observation['human_mask'].sum())} humans, "
           f"robot visible: {task.robot_visible}")
     print(f"{'t (s)':>6} {'robot x':>8} {'robot y':>8} {'vx':>6} {'vy':>6} {'d_min':>7} "

@@ -22,6 +22,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--first-case", type=cli_args.nonnegative_int, default=0,
                    help="the first case of the phase")
     cli_args.dynamics_option(p)
+    cli_args.human_model_option(p)
     visibility = p.add_mutually_exclusive_group()
     visibility.add_argument("--visible", dest="robot_visible", action="store_true",
                             default=None, help="humans see the robot (the default, but for ib)")
@@ -80,7 +81,8 @@ def run(args) -> int:
     if args.markdown:
         atomic.check_writable(args.markdown)
     # A policy trained with the robot invisible (ib) is tested that way unless --visible.
-    kwargs = {"phase": args.phase, "dynamics": args.dynamics}
+    kwargs = {"phase": args.phase, "dynamics": args.dynamics,
+              **cli_args.human_model_kwargs(args)}
     if args.robot_visible is not None:
         kwargs["robot_visible"] = args.robot_visible
     elif args.policy in ROBOT_INVISIBLE_POLICIES:

@@ -2,7 +2,8 @@
 
     scr-mj render --policy orca --task circle_crossing --phase test --case 0 \
         --out videos/orca.mp4 [--gif] [--camera top|perspective] [--size 480] [--fps 20] \
-        [--dynamics dynamic|kinematic] [--snapshots 6,9.2] [--msaa 4]
+        [--dynamics dynamic|kinematic] [--human-model orca|sfm|hsfm] [--snapshots 6,9.2] \
+        [--msaa 4]
     scr-mj render --policies orca,linear --case 0 --out videos/orca_vs_linear.mp4
 
 ``--policies`` renders several policies' episodes of the same case side by side (each NAME or
@@ -72,6 +73,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--case", type=cli_args.nonnegative_int, default=0,
                    help="the case (seeded scene) of the phase")
     cli_args.dynamics_option(p)
+    cli_args.human_model_option(p)
     p.add_argument("--out", required=True, metavar="FILE",
                    help="FILE.mp4 (or FILE.gif for a GIF only)")
     p.add_argument("--gif", action="store_true", help="also write FILE.gif beside FILE.mp4")
@@ -178,7 +180,8 @@ def run(args) -> int:
 
     # -- work -------------------------------------------------------------------------------
     env = load(args.task, task_kwargs={"phase": args.phase, "case": args.case,
-                                       "dynamics": args.dynamics})
+                                       "dynamics": args.dynamics,
+                                       **cli_args.human_model_kwargs(args)})
     recordings = [record_episode(env, policy, args.case, overlay=overlay, task_name=args.task,
                                  name=label)
                   for policy, (label, _) in zip(policies, specs, strict=True)]

@@ -11,9 +11,10 @@ agents' state (robot in row 0). What it returns depends on the physics mode:
   the headed model, heading, body velocity and angular velocity) is the crowd's state for the
   next step.
 * ``dynamic``: the forces are forces. `velocities` only fixes the step's goals, speeds and
-  reactions to the robot (and returns the desired velocities, for the record); `controls` is
-  then called before every physics step with the bodies' current state and returns the
-  actuator forces (N; and torques, N m, for the headed model) that push them. MuJoCo's
+  reactions to the robot (and returns the desired velocities, for the record); `push` is
+  then called before every physics step: from the bodies' current state in the simulation's
+  arrays (`bind`) it writes the actuator forces (N; and torques, N m, for the headed model)
+  that push them. MuJoCo's
   contacts are the bodies, so the body compression is off (``body_stiffness=0``), and the
   speed cap becomes a braking force ``-(|v| - v_max) v / (|v| h)`` on a human faster than
   ``v_max``.
@@ -310,6 +311,22 @@ class ForceCrowd:
         self._world = np.empty((b, h, 2))
         self._controls = np.empty((b, h, 3 if self.headed else 2))
         self._no_reaction = None
+        self._reacted = np.zeros(b, dtype=bool)
+
+    def _rows(self, rows) -> SceneArrays:
+        """The scene arrays of scenes `rows` (all: the crowd's own, else copies)."""
+        sc = self._scene
+        if isinstance(rows, slice):
+            return sc
+        b = len(self.active)
+        return SceneArrays(*(x[rows] if isinstance(x, np.ndarray) and x.shape[:1] == (b,)
+                             else x for x in sc))
+
+    def _check(self, rows) -> None:
+        """Refuses (ValueError) the scenes' speeds and radii if the model would integrate
+        them unstably at its step (`scr_mj.social_force.check_stability`, cached)."""
+        _check_scene_stability(self.params, self._rows(rows), self._h,
+                               self.group_params or GroupParams())
 
     # -- episodes ------------------------------------------------------------------------
     def set_scenes(self, ids, radii, v_prefs, goals, active, obstacles=None,
@@ -343,6 +360,8 @@ class ForceCrowd:
         self.model_velocities[ids] = 0.0
         self._vb[ids] = 0.0
         self._omega[ids] = 0.0
+        self._reacted[ids] = False
+        self._check(ids)
         if positions is None:
             self.headings[ids] = 0.0
         else:
@@ -387,7 +406,7 @@ class ForceCrowd:
 
         Returns:
             (k, H, 2): kinematic, the chord velocities to command; dynamic, the desired
-            velocities (the forces come from `controls`).
+            velocities (the forces come from `push`).
 
         Raises:
             ValueError: if a reaction's speeds make the model unstable at its step.
@@ -396,28 +415,26 @@ class ForceCrowd:
         velocities = np.ascontiguousarray(velocities, dtype=float)
         rows = slice(None) if ids is None else np.asarray(ids)
         k = len(positions)
-        sees, stop, speed, space = self._reaction_arrays(k, reaction)
         sc = self._scene
-        goal, vpref = np.empty((k, *sc.goal.shape[1:])), np.empty((k, sc.vpref.shape[1]))
-        rseen, rspace = np.empty(vpref.shape), np.empty(vpref.shape)
-        _apply_reaction(positions, self._goal0[rows], self._vpref0[rows], sees, stop, speed,
-                        space, goal, vpref, rseen, rspace)
-        sc.goal[rows], sc.vpref[rows], sc.rseen[rows], sc.rspace[rows] = (
-            goal, vpref, rseen, rspace)
-        if ids is None:
-            sub = sc
-        else:
-            sub = SceneArrays(*(x[rows] if isinstance(x, np.ndarray) and x.shape[:1] == (
-                len(self.active),) else x for x in sc))
+        if reaction is not None or self._reacted[rows].any():
+            sees, stop, speed, space = self._reaction_arrays(k, reaction)
+            goal, vpref = np.empty((k, *sc.goal.shape[1:])), np.empty((k, sc.vpref.shape[1]))
+            rseen, rspace = np.empty(vpref.shape), np.empty(vpref.shape)
+            _apply_reaction(positions, self._goal0[rows], self._vpref0[rows], sees, stop,
+                            speed, space, goal, vpref, rseen, rspace)
+            sc.goal[rows], sc.vpref[rows], sc.rseen[rows], sc.rspace[rows] = (
+                goal, vpref, rseen, rspace)
+            self._reacted[rows] = reaction is not None
+            self._check(rows)
+        out = np.empty((k, sc.goal.shape[1], 2))
+        sub = self._rows(rows)
+        if self.dynamics == "dynamic":
+            _desired_velocities(positions[:, 1:], sub.goal, sub.vpref, sub.active,
+                                self._forces._vector[_P_RHO], out)
+            return out
         # Copies: the kinematic integrators move them in place.
         sub = sub._replace(pos=np.array(positions[:, 1:]), rpos=np.array(positions[:, 0]),
                            rvel=np.array(velocities[:, 0]))
-        _check_scene_stability(self.params, sub, self._h, self.group_params or GroupParams())
-        out = np.empty((k, sc.goal.shape[1], 2))
-        if self.dynamics == "dynamic":
-            _desired_velocities(sub.pos, sub.goal, sub.vpref, sub.active,
-                                self._forces._vector[_P_RHO], out)
-            return out
         start = sub.pos.copy()
         end = sub.pos
         n, a = sub.active.shape
@@ -443,42 +460,89 @@ class ForceCrowd:
         return out
 
     # -- the physics step (dynamic mode) ---------------------------------------------------
-    def controls(self, positions: np.ndarray, velocities: np.ndarray, headings=None,
-                 angular_velocities=None) -> np.ndarray:
-        """The actuator values that push the humans of every scene through the next physics
-        step (dynamic mode).
+    def bind(self, qpos, qvel, ctrl, qpos_index, qvel_index, human_ctrl, yaw_qpos=None,
+             yaw_qvel=None, yaw_ctrl=None) -> None:
+        """Binds the crowd to the physics state of its B scenes, for `push`.
 
         Args:
-            positions, velocities: (B, 1 + H, 2) agent states, robot first.
-            headings, angular_velocities: (B, H) the headed humans' yaw angles (rad) and
-                rates (rad/s); unused by the Social Force Model.
-
-        Returns:
-            (B, H, 2) forces along x and y (N), or for the headed model (B, H, 3) with the
-            torque about the yaw axis (N m) last; zero for humans not in the scene. A view of
-            the crowd's buffer, overwritten by the next call.
+            qpos, qvel, ctrl: (B, nq), (B, nv), (B, nu) float64 arrays, the simulations'
+                state and controls (views of MuJoCo's memory; kept until the next `bind`).
+            qpos_index, qvel_index: (2 (1 + H),) addresses of the agents' x and y joints,
+                robot first.
+            human_ctrl: (2 H,) addresses of the humans' x and y force motors.
+            yaw_qpos, yaw_qvel, yaw_ctrl: (H,) the headed humans' yaw joint and torque motor
+                addresses (the headed model only).
         """
+        none = np.zeros(0, dtype=np.int64)
+
+        def index(value):
+            return none if value is None else np.ascontiguousarray(value, dtype=np.int64)
+
         sc = self._scene
-        sc.pos[:] = positions[:, 1:]
-        sc.vel[:] = velocities[:, 1:]
-        sc.rpos[:] = positions[:, 0]
-        sc.rvel[:] = velocities[:, 0]
-        prm = self._forces._vector
-        factor = prm[_P_VMAX_FACTOR]
-        if self.headed:
-            theta = np.ascontiguousarray(headings, dtype=float)
-            omega = np.ascontiguousarray(angular_velocities, dtype=float)
-            _force_terms(*sc, prm, self._gprm, self._terms)
-            _body_state(theta, sc.vel, sc.active, self._vb)
-            _headed_controls(theta, self._vb, omega, sc.active, self._terms, prm,
-                             self.params._vector, self._body, self._angular, self._world)
-            _hsfm_controls(sc.vel, sc.vpref, sc.active, self._world, self._angular, factor,
-                           self._h, self.body_mass, self.yaw_inertia, self._controls)
-        else:
-            _force_terms(*sc, prm, self._gprm, self._terms)
-            _sfm_controls(sc.vel, sc.vpref, sc.active, self._terms, factor, self._h,
-                          self.body_mass, self._controls)
+        b, h = sc.active.shape
+        self._bound = (
+            qpos, qvel, ctrl, index(qpos_index), index(qvel_index), index(human_ctrl),
+            index(yaw_qpos), index(yaw_qvel), index(yaw_ctrl), *sc, self._forces._vector,
+            self._gprm, self.params._vector if self.headed else np.zeros(6), self.headed,
+            self._h, self.body_mass, self.yaw_inertia, self._terms, np.zeros((b, h)),
+            np.zeros((b, h)), self._vb, self._body, self._angular, self._world,
+            self._controls)
+        _push(*self._bound)  # compiles for these types, if needed
+        key = tuple(numba.typeof(x) for x in self._bound)
+        # The compiled function for these argument types, called without numba's dispatch
+        # (which costs more than the kernel itself for a scene of a few humans).
+        self._push = _push.overloads[key].entry_point
+
+    def push(self) -> None:
+        """Sets the humans' force (and torque) controls of every bound scene from its current
+        state: mass times the model's acceleration (plus the speed cap's braking), inertia
+        times the headed model's angular acceleration; zero for humans not in the scene.
+        Call it before every physics step."""
+        self._push(*self._bound)
+
+    @property
+    def controls(self) -> np.ndarray:
+        """(B, H, 2) the forces (N) of the last `push` (headed: (B, H, 3), torque last)."""
         return self._controls
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _push(qpos, qvel, ctrl, qidx, vidx, cidx, yq, yv, yc, pos, vel, goal, radius, vpref, active,
+          rpos, rvel, rrad, rseen, rspace, has_robot, discs, disc_mask, segs, seg_mask, labels,
+          use_groups, prm, gprm, hprm, headed, h, mass, inertia, terms, theta, omega, vb, body,
+          angular, world, out):
+    """`ForceCrowd.push`: reads the agents' state from ``qpos``/``qvel`` into the scene
+    arrays, evaluates the model and writes the humans' controls into ``ctrl``."""
+    n, a = active.shape
+    for s in range(n):
+        rpos[s, 0] = qpos[s, qidx[0]]
+        rpos[s, 1] = qpos[s, qidx[1]]
+        rvel[s, 0] = qvel[s, vidx[0]]
+        rvel[s, 1] = qvel[s, vidx[1]]
+        for i in range(a):
+            pos[s, i, 0] = qpos[s, qidx[2 + 2 * i]]
+            pos[s, i, 1] = qpos[s, qidx[3 + 2 * i]]
+            vel[s, i, 0] = qvel[s, vidx[2 + 2 * i]]
+            vel[s, i, 1] = qvel[s, vidx[3 + 2 * i]]
+            if headed:
+                theta[s, i] = qpos[s, yq[i]]
+                omega[s, i] = qvel[s, yv[i]]
+    _force_terms(pos, vel, goal, radius, vpref, active, rpos, rvel, rrad, rseen, rspace,
+                 has_robot, discs, disc_mask, segs, seg_mask, labels, use_groups, prm, gprm,
+                 terms)
+    factor = prm[_P_VMAX_FACTOR]
+    if headed:
+        _body_state(theta, vel, active, vb)
+        _headed_controls(theta, vb, omega, active, terms, prm, hprm, body, angular, world)
+        _hsfm_controls(vel, vpref, active, world, angular, factor, h, mass, inertia, out)
+    else:
+        _sfm_controls(vel, vpref, active, terms, factor, h, mass, out)
+    for s in range(n):
+        for i in range(a):
+            ctrl[s, cidx[2 * i]] = out[s, i, 0]
+            ctrl[s, cidx[2 * i + 1]] = out[s, i, 1]
+            if headed:
+                ctrl[s, yc[i]] = out[s, i, 2]
 
 
 __all__ = ["FORCE_MODELS", "ForceCrowd", "check_model_stability", "default_params", "forces_of",
