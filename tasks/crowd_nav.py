@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import logging
 import math
 
@@ -135,8 +136,8 @@ class Physics(mujoco.Physics):
                     qpos_index=e["qpos"], qvel_index=e["qvel"], ctrl_index=e["ctrl"])
 
     def set_substep_controller(self, controller) -> None:
-        """Calls ``controller(physics)`` before every physics step of `step` (e.g. to set
-        force controls from the current state); None: none."""
+        """Calls ``controller()`` before every physics step of `step` (e.g. to set force
+        controls from the current state); None: none."""
         self.__dict__["_substep_controller"] = controller
 
     # -- the headed humans' yaw joints --------------------------------------------------------
@@ -266,7 +267,7 @@ class Physics(mujoco.Physics):
                 path[k + 1] = qpos[index]
         else:
             for k in range(nstep):
-                controller(self)
+                controller()
                 mj.mj_step(model, data)
                 path[k + 1] = qpos[index]
         # Bring positions of bodies, geoms and sites up to date for renderers and users.
@@ -477,6 +478,7 @@ class CrowdNavTask(base.Task):
         self.case: int | None = None
         self.scene: scenes.Scene | None = None
         self.last_step: StepInfo | None = None
+        self._pushing = None  # (physics, crowd) pushing force-model humans (dynamic mode)
 
     @classmethod
     def from_config(cls, config: TaskConfig, random=None) -> CrowdNavTask:
@@ -603,6 +605,7 @@ class CrowdNavTask(base.Task):
         physics.set_agent_states(positions, np.zeros_like(positions))
         physics.set_agent_velocity_commands(np.zeros_like(positions))
         if self.human_model == "orca":
+            self._pushing = None
             physics.set_substep_controller(None)
             self.crowd_policy = HumanCrowdPolicy(
                 radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
@@ -704,8 +707,19 @@ class CrowdNavTask(base.Task):
                        data.ctrl.reshape(1, -1), layout["qpos_index"], layout["qvel_index"],
                        layout["ctrl_index"][2:], layout["yaw_qpos"], layout["yaw_qvel"],
                        layout["yaw_ctrl"])
-        physics.set_substep_controller(self._push_humans if crowd.drives_forces else None)
+        self._pushing = (physics, crowd) if crowd.drives_forces else None
+        self._human_overrides = {}
+        self._set_pusher()
         return crowd
+
+    def _set_pusher(self) -> None:
+        """Makes the dynamic physics push the force-model humans before every physics step:
+        the crowd's compiled push, or with `set_human_velocity` overrides `_push_humans`."""
+        if self._pushing is not None:
+            physics, crowd = self._pushing
+            physics.set_substep_controller(
+                functools.partial(self._push_humans, physics) if self._human_overrides
+                else crowd.push)
 
     def _crowd_velocities(self, positions, velocities) -> np.ndarray:
         """(H, 2) the crowd's commands for the step from (1 + H, 2) agent states."""
@@ -718,7 +732,7 @@ class CrowdNavTask(base.Task):
         physics step, dynamic mode). A human driven by `set_human_velocity` is pushed as its
         velocity servo would push it (``kv (v_cmd - v)``, force-limited by its motors)."""
         self.crowd_policy.push()
-        if self._human_overrides:
+        if self._human_overrides:  # (set_human_velocity keeps them non-empty here)
             layout = physics._layout()
             data = physics.data.ptr
             body = arena.HUMAN_BODY
@@ -783,6 +797,7 @@ class CrowdNavTask(base.Task):
         if velocity is None:
             self._human_overrides.pop(index, None)
             self._human_commands[index] = self._orca_commands[index]
+            self._set_pusher()
             return
         v = _real_array(velocity)
         if v is None or v.shape != (2,) or not np.all(np.isfinite(v)):
@@ -793,6 +808,7 @@ class CrowdNavTask(base.Task):
                              f"of {arena.CONTROL_LIMIT:g} m/s per axis")
         self._human_overrides[index] = v
         self._human_commands[index] = v
+        self._set_pusher()
 
     def _apply_overrides(self, commands: np.ndarray) -> np.ndarray:
         """Keeps the humans' ORCA velocities and returns them with the overrides applied."""

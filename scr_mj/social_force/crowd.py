@@ -38,6 +38,7 @@ simulator run this class alike.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numba
@@ -295,6 +296,16 @@ class ForceCrowd:
             obstacles=Obstacles(discs=np.zeros((b, m, 3)),
                                 disc_mask=np.ones((b, m), dtype=bool)),
             groups=labels)
+        # The scene's float and bool arrays as views of two buffers, so that the per-physics
+        # step kernel takes few arguments (numba unboxes each one at every call).
+        sc = self._scene
+        self._fbuf, floats = _pack([sc.pos, sc.vel, sc.goal, sc.radius, sc.vpref, sc.rpos,
+                                    sc.rvel, sc.rrad, sc.rseen, sc.rspace, sc.discs, sc.segs])
+        self._bbuf, bools = _pack([sc.active, sc.disc_mask, sc.seg_mask])
+        names = ("pos", "vel", "goal", "radius", "vpref", "rpos", "rvel", "rrad", "rseen",
+                 "rspace", "discs", "segs")
+        self._scene = sc._replace(**dict(zip(names, floats, strict=True)), active=bools[0],
+                                  disc_mask=bools[1], seg_mask=bools[2])
         self.active = self._scene.active
         self._goal0 = np.zeros((b, h, 2))
         self._vpref0 = np.zeros((b, h))
@@ -305,11 +316,12 @@ class ForceCrowd:
         self.headings = np.zeros((b, h))
         self._vb = np.zeros((b, h, 2))
         self._omega = np.zeros((b, h))
-        self._terms = np.empty((b, h, N_TERMS, 2))
-        self._body = np.empty((b, h, 2))
-        self._angular = np.empty((b, h))
-        self._world = np.empty((b, h, 2))
-        self._controls = np.empty((b, h, 3 if self.headed else 2))
+        # Scratch of the per-physics-step kernel (`_push`), in its order.
+        self._sbuf, scratch = _pack([np.zeros(shape) for shape in (
+            (b, h, N_TERMS, 2), (b, h), (b, h), (b, h, 2), (b, h, 2), (b, h), (b, h, 2),
+            (b, h, 3 if self.headed else 2))])
+        self._terms, _, _, self._vb, self._body, self._angular, self._world = scratch[:7]
+        self._controls = scratch[7]
         self._no_reaction = None
         self._reacted = np.zeros(b, dtype=bool)
 
@@ -473,32 +485,29 @@ class ForceCrowd:
             yaw_qpos, yaw_qvel, yaw_ctrl: (H,) the headed humans' yaw joint and torque motor
                 addresses (the headed model only).
         """
-        none = np.zeros(0, dtype=np.int64)
-
         def index(value):
-            return none if value is None else np.ascontiguousarray(value, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64) if value is None else np.asarray(value, np.int64)
 
         sc = self._scene
         b, h = sc.active.shape
+        yaws = (yaw_qpos, yaw_qvel, yaw_ctrl) if self.headed else (None, None, None)
         self._bound = (
-            qpos, qvel, ctrl, index(qpos_index), index(qvel_index), index(human_ctrl),
-            index(yaw_qpos), index(yaw_qvel), index(yaw_ctrl), *sc, self._forces._vector,
-            self._gprm, self.params._vector if self.headed else np.zeros(6), self.headed,
-            self._h, self.body_mass, self.yaw_inertia, self._terms, np.zeros((b, h)),
-            np.zeros((b, h)), self._vb, self._body, self._angular, self._world,
-            self._controls)
+            qpos, qvel, ctrl,
+            np.concatenate([index(qpos_index), index(qvel_index), index(human_ctrl),
+                            *map(index, yaws)]),
+            self._fbuf, self._bbuf, sc.labels, self._sbuf, self._forces._vector, self._gprm,
+            self.params._vector if self.headed else np.zeros(6), b, h, sc.discs.shape[1],
+            sc.segs.shape[1], sc.has_robot, sc.use_groups, self.headed, self._h,
+            self.body_mass, self.yaw_inertia)
         _push(*self._bound)  # compiles for these types, if needed
         key = tuple(numba.typeof(x) for x in self._bound)
         # The compiled function for these argument types, called without numba's dispatch
         # (which costs more than the kernel itself for a scene of a few humans).
-        self._push = _push.overloads[key].entry_point
-
-    def push(self) -> None:
-        """Sets the humans' force (and torque) controls of every bound scene from its current
-        state: mass times the model's acceleration (plus the speed cap's braking), inertia
-        times the headed model's angular acceleration; zero for humans not in the scene.
-        Call it before every physics step."""
-        self._push(*self._bound)
+        #: Sets the humans' force (and torque) controls of every bound scene from its
+        #: current state: mass times the model's acceleration (plus the speed cap's
+        #: braking), inertia times the headed model's angular acceleration; zero for humans
+        #: not in the scene. Call it (no arguments) before every physics step.
+        self.push = functools.partial(_push.overloads[key].entry_point, *self._bound)
 
     @property
     def controls(self) -> np.ndarray:
@@ -506,14 +515,74 @@ class ForceCrowd:
         return self._controls
 
 
+def _pack(arrays):
+    """One float (or bool) buffer holding copies of `arrays` in order, and views of it shaped
+    as they are."""
+    buffer = np.concatenate([np.ravel(a) for a in arrays]) if arrays else np.zeros(0)
+    views, offset = [], 0
+    for a in arrays:
+        views.append(buffer[offset:offset + a.size].reshape(a.shape))
+        offset += a.size
+    return buffer, views
+
+
 @numba.njit(cache=True, error_model="numpy")
-def _push(qpos, qvel, ctrl, qidx, vidx, cidx, yq, yv, yc, pos, vel, goal, radius, vpref, active,
-          rpos, rvel, rrad, rseen, rspace, has_robot, discs, disc_mask, segs, seg_mask, labels,
-          use_groups, prm, gprm, hprm, headed, h, mass, inertia, terms, theta, omega, vb, body,
-          angular, world, out):
+def _push(qpos, qvel, ctrl, index, fbuf, bbuf, labels, sbuf, prm, gprm, hprm, n, a, m, k,
+          has_robot, use_groups, headed, h, mass, inertia):
     """`ForceCrowd.push`: reads the agents' state from ``qpos``/``qvel`` into the scene
-    arrays, evaluates the model and writes the humans' controls into ``ctrl``."""
-    n, a = active.shape
+    arrays, evaluates the model and writes the humans' controls into ``ctrl``. The scene's
+    arrays are views of ``fbuf``/``bbuf`` and the scratch of ``sbuf`` in the orders of
+    `ForceCrowd`; ``index`` holds the joint and actuator addresses of `ForceCrowd.bind`."""
+    o = 0
+    pos = fbuf[o:o + n * a * 2].reshape((n, a, 2))
+    o += n * a * 2
+    vel = fbuf[o:o + n * a * 2].reshape((n, a, 2))
+    o += n * a * 2
+    goal = fbuf[o:o + n * a * 2].reshape((n, a, 2))
+    o += n * a * 2
+    radius = fbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    vpref = fbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    rpos = fbuf[o:o + n * 2].reshape((n, 2))
+    o += n * 2
+    rvel = fbuf[o:o + n * 2].reshape((n, 2))
+    o += n * 2
+    rrad = fbuf[o:o + n]
+    o += n
+    rseen = fbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    rspace = fbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    discs = fbuf[o:o + n * m * 3].reshape((n, m, 3))
+    o += n * m * 3
+    segs = fbuf[o:o + n * k * 4].reshape((n, k, 4))
+    active = bbuf[0:n * a].reshape((n, a))
+    disc_mask = bbuf[n * a:n * a + n * m].reshape((n, m))
+    seg_mask = bbuf[n * a + n * m:n * a + n * m + n * k].reshape((n, k))
+    o = 0
+    terms = sbuf[o:o + n * a * N_TERMS * 2].reshape((n, a, N_TERMS, 2))
+    o += n * a * N_TERMS * 2
+    theta = sbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    omega = sbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    vb = sbuf[o:o + n * a * 2].reshape((n, a, 2))
+    o += n * a * 2
+    body = sbuf[o:o + n * a * 2].reshape((n, a, 2))
+    o += n * a * 2
+    angular = sbuf[o:o + n * a].reshape((n, a))
+    o += n * a
+    world = sbuf[o:o + n * a * 2].reshape((n, a, 2))
+    o += n * a * 2
+    width = 3 if headed else 2
+    out = sbuf[o:o + n * a * width].reshape((n, a, width))
+    qidx = index[0:2 * a + 2]
+    vidx = index[2 * a + 2:4 * a + 4]
+    cidx = index[4 * a + 4:6 * a + 4]
+    yq = index[6 * a + 4:7 * a + 4]
+    yv = index[7 * a + 4:8 * a + 4]
+    yc = index[8 * a + 4:9 * a + 4]
     for s in range(n):
         rpos[s, 0] = qpos[s, qidx[0]]
         rpos[s, 1] = qpos[s, qidx[1]]
