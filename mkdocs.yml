@@ -67,6 +67,7 @@ nav:
   - Getting started: getting-started.md
   - Tasks and physics: tasks.md
   - ORCA and its fidelity: orca.md
+  - Social Force humans: human-models.md
   - Policies and training: policies.md
   - SCR and the paper's tables: scr.md
   - Evaluation and metrics: evaluation.md

@@ -2,7 +2,8 @@
 
 Runs `--scenes` scenes of `circle_crossing_pillars` (the three pillars of
 `scr_mj.tasks.PILLARS`) per model, in batches of `--batch` scenes whose crowd size cycles
-through 5, 10, 15 and 20 humans (a quarter of the scenes each), every other batch with the
+through 5, 10, 15 and 20 humans (a quarter of the scenes each; circles of radius 4, 4, 5 and
+6 m), every other batch with the
 group terms (pairs), with a robot standing still at its start, for `--steps` control steps
 (60: 15 s). It reports, per model and mode: the scenes that failed in physics, whether every
 state stayed finite, the largest speed against the cap (1.3 v0 kinematic; the dynamic arena has
@@ -24,7 +25,9 @@ import numpy as np
 
 from scr_mj.batch import Batch
 
-CROWDS = (5, 10, 15, 20)
+#: Crowd sizes and the radius (m) of the circle they start on (20 humans do not always fit
+#: on CrowdNav's 4 m circle with the pillars inside it).
+CROWDS = ((5, 4.0), (10, 4.0), (15, 5.0), (20, 6.0))
 
 
 def run(model: str, dynamics: str, scenes: int, batch: int, steps: int, threads: int) -> dict:
@@ -34,11 +37,12 @@ def run(model: str, dynamics: str, scenes: int, batch: int, steps: int, threads:
     k = 0
     while stats["scenes"] < scenes:
         n = min(batch, scenes - stats["scenes"])
-        human_num = CROWDS[k % len(CROWDS)]
+        human_num, circle = CROWDS[k % len(CROWDS)]
         sim = Batch("circle_crossing_pillars", n, threads=threads, on_physics_error="reset",
                     task_kwargs=dict(human_model=model, dynamics=dynamics, human_num=human_num,
                                      human_groups=2 if (k // len(CROWDS)) % 2 else 0,
-                                     random=1000 + k, time_limit=steps * 0.25 + 1.0))
+                                     random=1000 + k, time_limit=steps * 0.25 + 1.0,
+                                     scene_params={"circle_radius": circle}))
         observation = sim.reset()
         pillars = observation["obstacles"]
         v_pref = 1.0  # the task's humans all walk at 1 m/s
