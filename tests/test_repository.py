@@ -63,6 +63,10 @@ def _committed_results() -> list[Path]:
                    *ROOT.glob("scr_mj/pretrained/*/eval*.json.gz")])
 
 
+#: TaskConfig fields newer than some committed result files (the human models).
+ADDED_FIELDS = {"human_model", "human_model_params", "human_groups", "human_group_params"}
+
+
 def test_every_committed_result_records_its_full_task_config():
     """Each committed result file names its task in full (every `TaskConfig` field, defaults
     included, as `build_result` records it) and the task version, so that
@@ -80,8 +84,12 @@ def test_every_committed_result_records_its_full_task_config():
         name = str(path.relative_to(ROOT))
         assert "task_config" in config and "task_version" in config, name
         kwargs = {k: v for k, v in config["task_kwargs"].items() if k != "random"}
-        assert set(config["task_config"]) == fields, name
-        assert config["task_config"] == task_config(config["task"], **kwargs).to_dict(), name
+        recorded = set(config["task_config"])
+        # Fields added after a file was written are absent from it; their defaults are what
+        # the task did then (`TaskConfig.from_dict`).
+        assert recorded <= fields and fields - recorded <= ADDED_FIELDS, name
+        assert (TaskConfig.from_dict(config["task_config"]).to_dict()
+                == task_config(config["task"], **kwargs).to_dict()), name
         assert isinstance(config["task_version"], int), name
 
 
