@@ -166,6 +166,23 @@ def test_reactions_change_what_the_humans_do(model):
     assert abs(fast[-1] - 1.4) < 0.02
 
 
+def test_a_space_scale_is_the_robot_repulsion_at_the_distance_divided_by_it():
+    from scr_mj.social_force import Robot, social_forces
+
+    def robot_term(robot, space):
+        return social_forces(np.zeros((1, 1, 2)), np.array([[[0.0, 1.0]]]),
+                             np.array([[[0.0, 8.0]]]), 0.3, 1.0,
+                             robot=Robot(np.array([robot]), np.zeros((1, 2)),
+                                         space_scale=space)).robot[0, 0]
+
+    assert robot_term((0.1, 3.0), 2.0) == pytest.approx(robot_term((0.05, 1.5), 1.0),
+                                                         rel=1e-12)
+    assert (np.linalg.norm(robot_term((0.1, 3.0), 2.0))
+            > 2 * np.linalg.norm(robot_term((0.1, 3.0), 1.0)))
+    with pytest.raises(ValueError, match="robot.space_scale must be > 0, got 0.0"):
+        robot_term((0.1, 3.0), 0.0)
+
+
 def test_bad_reactions_are_named():
     crowd = ForceCrowd(1, 2, "sfm")
     agents = np.zeros((1, 3, 2))
