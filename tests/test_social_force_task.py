@@ -288,3 +288,14 @@ def test_gymnasium_make_and_make_vec_take_the_human_model():
     vec.reset(seed=0)
     vec.step(np.zeros((3, 2)))
     vec.close()
+
+
+# -- the command line -------------------------------------------------------------------------
+def test_the_demo_runs_the_chosen_human_model(capsys):
+    from scr_mj import cli
+
+    assert cli.main(["demo", "--human-model", "hsfm", "--dynamics", "kinematic",
+                     "--case", "1"]) == 0
+    assert "humans: hsfm" in capsys.readouterr().out
+    assert cli.main(["demo", "--human-model", "boids"]) != 0
+    assert "invalid choice: 'boids'" in capsys.readouterr().err
