@@ -205,7 +205,7 @@ def test_bad_reactions_are_named():
     (dict(human_model="sfm", human_model_params={"agent_strength": float("nan")}),
      "agent_strength must be finite, got nan"),
     (dict(human_model="hsfm", human_model_params={"forces": {"obstacle_range": -0.1}}),
-     "obstacle_range must be >= 0, got -0.1"),
+     "forces: SocialForceParams.obstacle_range must be > 0, got -0.1"),
     (dict(human_model="sfm", human_model_params={"speed": 1.0}), "unknown field"),
     (dict(human_model="sfm", human_model_params=3), "must be a SocialForceParams"),
     (dict(human_model="orca", human_model_params={}), "human_model='orca' takes none"),
