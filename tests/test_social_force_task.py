@@ -85,7 +85,7 @@ def test_random_crowds_stay_finite_bounded_and_out_of_the_pillars(model, dynamic
     """Crowds of 5-20 humans (batched), with the pillars of circle_crossing_pillars: every
     state finite, speeds within the cap (kinematic) or the servos' range (dynamic), nobody
     far out of the arena, no human's disc more than half a radius inside a pillar.
-    (benchmarks/human_model_sanity.py runs 10,000 scenes.)"""
+    (benchmarks/human_model_sanity.py runs thousands of scenes: docs/human-models.md.)"""
     scenes_per_size = 12 if dynamics == "kinematic" else 4
     for human_num in (5, 10, 15, 20):
         sim = Batch("circle_crossing_pillars", scenes_per_size, threads=1, task_kwargs=dict(
