@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import logging
 import math
 
@@ -38,7 +39,8 @@ from dm_control.suite import base
 from dm_env import specs
 
 from scr_mj import arena, reactions, rewards, rules, scenes, validation
-from scr_mj.humans import HumanCrowdPolicy
+from scr_mj.humans import HumanCrowdPolicy, OrcaCrowd
+from scr_mj.social_force.crowd import ForceCrowd
 
 from .config import CONTROL_TIMESTEP, DEFAULT_TIME_LIMIT, TaskConfig
 
@@ -130,7 +132,30 @@ class Physics(mujoco.Physics):
     def _build_layout(self):
         e = arena.agent_elements(self.model.ptr)
         return dict(e, num_agents=len(e["names"]), qpos=_as_slice(e["qpos"]),
-                    qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]))
+                    qvel=_as_slice(e["qvel"]), ctrl=_as_slice(e["ctrl"]),
+                    qpos_index=e["qpos"], qvel_index=e["qvel"], ctrl_index=e["ctrl"])
+
+    def set_substep_controller(self, controller) -> None:
+        """Calls ``controller()`` before every physics step of `step` (e.g. to set force
+        controls from the current state); None: none."""
+        self.__dict__["_substep_controller"] = controller
+
+    # -- the headed humans' yaw joints --------------------------------------------------------
+    def human_headings(self) -> np.ndarray:
+        """(H,) the humans' headings (rad; their yaw joints' angles; empty without them)."""
+        return self.data.ptr.qpos[self._layout()["yaw_qpos"]].copy()
+
+    def human_yaw_rates(self) -> np.ndarray:
+        """(H,) the humans' angular velocities about their yaw axes (rad/s)."""
+        return self.data.ptr.qvel[self._layout()["yaw_qvel"]].copy()
+
+    def set_human_headings(self, headings) -> None:
+        """Turns the humans' yaw joints to (H,) `headings` (rad), at rest (a no-op for
+        humans without yaw joints)."""
+        layout = self._layout()
+        if len(layout["yaw_qpos"]):
+            self.data.ptr.qpos[layout["yaw_qpos"]] = headings
+            self.data.ptr.qvel[layout["yaw_qvel"]] = 0.0
 
     # -- agents as a whole: row 0 is the robot, rows 1.. the humans ---------------------------
     # The hot accessors read the raw MjData (the dm_control wrappers cost ~1 us per access).
@@ -235,9 +260,16 @@ class Physics(mujoco.Physics):
         before = warnings.tolist()  # (lists compare faster than small arrays)
         start = data.time
         path[0] = qpos[index]
-        for k in range(nstep):
-            mj.mj_step(model, data)
-            path[k + 1] = qpos[index]
+        controller = self.__dict__.get("_substep_controller")
+        if controller is None:
+            for k in range(nstep):
+                mj.mj_step(model, data)
+                path[k + 1] = qpos[index]
+        else:
+            for k in range(nstep):
+                controller()
+                mj.mj_step(model, data)
+                path[k + 1] = qpos[index]
         # Bring positions of bodies, geoms and sites up to date for renderers and users.
         mj.mj_kinematics(model, data)
         self.__dict__["_substep_positions"] = path.reshape(nstep + 1, -1, 2)
@@ -292,7 +324,9 @@ class StepInfo:
         reward_terms: the named reward terms (`scr_mj.rewards.REWARD_TERMS`).
         min_distance: minimum surface distance robot-human over the step (m; inf: no humans).
         discomfort: whether 0 <= min_distance < discomfort distance (also on terminal steps).
-        human_commands: (H, 2) the ORCA velocities the humans were commanded.
+        human_commands: (H, 2) the velocities the humans were commanded (ORCA's; the
+            Social Force models': kinematic, the chord of the model's step; dynamic, the
+            desired velocity at the step's start, the forces pushing them towards it).
         obstacle_distance: minimum surface distance robot-obstacle over the step (m; inf: no
             obstacles). Below 0 it is a collision.
     """
@@ -323,6 +357,32 @@ Attributes:
     min_distances: (K,) each candidate's minimum surface distance to the humans over the step
         (the distance to an obstacle where that one is hit: negative).
 """
+
+
+#: Task arguments whose default is None (a config given beside them must leave them None).
+_NONE_DEFAULTS = ("obstacles", "human_model_params", "human_group_params")
+
+
+def make_crowd(config: TaskConfig, num_scenes: int, model: mj.MjModel):
+    """The human stage of `num_scenes` scenes of a task of `config` on its compiled arena
+    `model`: an `scr_mj.humans.OrcaCrowd` for ``human_model="orca"``, else a
+    `scr_mj.social_force.crowd.ForceCrowd` (its bodies' mass and yaw inertia read from
+    `model`). The single task and the batched simulator both build their crowd here."""
+    obstacles = len(scenes.as_obstacles(config.resolved_scene_params.obstacles))
+    if config.human_model == "orca":
+        return OrcaCrowd(num_scenes, config.human_bodies, config.robot_visible,
+                         config.control_timestep, config.orca_precision,
+                         num_obstacles=obstacles)
+    bodies = arena.agent_elements(model)["bodies"]
+    human = int(bodies[1]) if len(bodies) > 1 else None
+    return ForceCrowd(
+        num_scenes, config.human_bodies, config.human_model, config.human_model_params,
+        robot_visible=config.robot_visible, control_timestep=config.control_timestep,
+        dynamics=config.dynamics, physics_timestep=config.physics_timestep,
+        num_obstacles=obstacles, group_size=config.human_groups,
+        group_params=config.human_group_params,
+        body_mass=float(model.body_mass[human]) if human is not None else 1.0,
+        yaw_inertia=float(model.body_inertia[human, 2]) if human is not None else 1.0)
 
 
 class CrowdNavTask(base.Task):
@@ -364,6 +424,10 @@ class CrowdNavTask(base.Task):
         orca_precision: str = "float64",
         obstacles=None,
         max_obstacles: int | None = None,
+        human_model: str = "orca",
+        human_model_params=None,
+        human_groups: int = 0,
+        human_group_params=None,
         random=None,
         *,
         human_reaction: str | None = None,
@@ -375,8 +439,9 @@ class CrowdNavTask(base.Task):
         Args:
             scene_rule, human_num, max_humans, robot_visible, dynamics, reward,
             reward_params, phase, case, time_limit, control_timestep, scene_params,
-            orca_precision, obstacles, max_obstacles, human_reaction, reaction_params: the
-                task's arguments, the fields of `TaskConfig` (documented there).
+            orca_precision, obstacles, max_obstacles, human_reaction, reaction_params,
+            human_model, human_model_params, human_groups, human_group_params: the task's
+                arguments, the fields of `TaskConfig` (documented there).
             random: seed or RandomState of the task (train-phase stream).
             config: a `TaskConfig` to use instead of the separate arguments (which must then
                 be left at their defaults).
@@ -391,6 +456,8 @@ class CrowdNavTask(base.Task):
             control_timestep=control_timestep, scene_params=scene_params,
             orca_precision=orca_precision, obstacles=obstacles, max_obstacles=max_obstacles,
             human_reaction=human_reaction, reaction_params=reaction_params,
+            human_model=human_model, human_model_params=human_model_params,
+            human_groups=human_groups, human_group_params=human_group_params,
         )
         if config is None:
             config = TaskConfig(**given)
@@ -400,7 +467,7 @@ class CrowdNavTask(base.Task):
         else:
             defaults = TaskConfig()
             changed = sorted(k for k, v in given.items()
-                             if ((v is not None) if k == "obstacles"
+                             if ((v is not None) if k in _NONE_DEFAULTS
                                  else v != getattr(defaults, k)))
             if changed:
                 raise validation.ArgumentError(
@@ -414,6 +481,7 @@ class CrowdNavTask(base.Task):
         self.case: int | None = None
         self.scene: scenes.Scene | None = None
         self.last_step: StepInfo | None = None
+        self._pushing = None  # (physics, crowd) pushing force-model humans (dynamic mode)
 
     @classmethod
     def from_config(cls, config: TaskConfig, random=None) -> CrowdNavTask:
@@ -445,6 +513,8 @@ class CrowdNavTask(base.Task):
                                 "(`TaskConfig.resolved_scene_params`).")
     orca_precision = property(lambda self: self.config.orca_precision,
                               doc="The humans' ORCA arithmetic (`TaskConfig.orca_precision`).")
+    human_model = property(lambda self: self.config.human_model,
+                           doc="How the humans move (`TaskConfig.human_model`).")
     max_obstacles = property(lambda self: self.config.obstacle_bodies,
                              doc="Pillars in the model (`TaskConfig.obstacle_bodies`).")
     human_reaction = property(lambda self: self.config.reaction,
@@ -542,10 +612,15 @@ class CrowdNavTask(base.Task):
         physics.set_goal_markers(goals)
         physics.set_agent_states(positions, np.zeros_like(positions))
         physics.set_agent_velocity_commands(np.zeros_like(positions))
-        self.crowd_policy = HumanCrowdPolicy(
-            radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
-            self.control_timestep, self.orca_precision, obstacles=self._obstacles,
-        )
+        if self.human_model == "orca":
+            self._pushing = None
+            physics.set_substep_controller(None)
+            self.crowd_policy = HumanCrowdPolicy(
+                radii, self._v_prefs, goals, self.human_mask, self.robot_visible,
+                self.control_timestep, self.orca_precision, obstacles=self._obstacles,
+            )
+        else:
+            self.crowd_policy = self._start_force_crowd(physics, positions)
         self.human_arrival_times = np.full(self.max_humans, np.nan)
         # The episode's arrays as one scene of the rules' (N, ...) arrays.
         self._scene = (self._radii[None], self.human_mask[None], self._obstacles[None],
@@ -616,7 +691,65 @@ class CrowdNavTask(base.Task):
             human_commands=self._human_commands,
             obstacle_distance=float(out.obstacle_distance[0]),
         )
+        if self.human_model == "hsfm" and self.dynamics == "kinematic":
+            physics.set_human_headings(self.crowd_policy.headings[0])
         self._human_commands = self._crowd_commands(path[-1], physics.agent_velocities())
+
+    # -- the force models' humans ------------------------------------------------------------
+    def _start_force_crowd(self, physics: Physics, positions) -> ForceCrowd:
+        """The episode's force-model crowd (one per physics model), set to the scene."""
+        key = id(physics.model.ptr)
+        cached = self.__dict__.get("_force_crowd")
+        if cached is None or cached[0] != key:
+            cached = (key, make_crowd(self.config, 1, physics.model.ptr))
+            self.__dict__["_force_crowd"] = cached
+        crowd = cached[1]
+        crowd.set_scenes([0], self._radii[None], self._v_prefs[None], self._goals[None],
+                         self.human_mask[None], self._obstacles[None], positions=positions[None])
+        physics.set_human_headings(crowd.headings[0])
+        if crowd.drives_forces:
+            layout, data = physics._layout(), physics.data.ptr
+            crowd.bind(data.qpos.reshape(1, -1), data.qvel.reshape(1, -1),
+                       data.ctrl.reshape(1, -1), layout["qpos_index"], layout["qvel_index"],
+                       layout["ctrl_index"][2:], layout["yaw_qpos"], layout["yaw_qvel"],
+                       layout["yaw_ctrl"])
+        self._pushing = (physics, crowd) if crowd.drives_forces else None
+        self._human_overrides = {}
+        self._set_pusher()
+        return crowd
+
+    def _set_pusher(self) -> None:
+        """Makes the dynamic physics push the force-model humans before every physics step:
+        the crowd's compiled push, or with `set_human_velocity` overrides `_push_humans`."""
+        if self._pushing is not None:
+            physics, crowd = self._pushing
+            physics.set_substep_controller(
+                functools.partial(self._push_humans, physics) if self._human_overrides
+                else crowd.push)
+
+    def _crowd_velocities(self, positions, velocities, reaction=None) -> np.ndarray:
+        """(H, 2) the crowd's commands for the step from (1 + H, 2) agent states, under the
+        reactions `reaction` ((1, H) arrays, or None)."""
+        if self.human_model == "orca":
+            return self.crowd_policy.velocities(positions, velocities, reaction)
+        return self.crowd_policy.velocities(positions[None], velocities[None],
+                                            reaction=reaction)[0]
+
+    def _push_humans(self, physics: Physics) -> None:
+        """Sets the force-model humans' motor controls from the current state (before each
+        physics step, dynamic mode). A human driven by `set_human_velocity` is pushed as its
+        velocity servo would push it (``kv (v_cmd - v)``, force-limited by its motors)."""
+        self.crowd_policy.push()
+        if self._human_overrides:  # (set_human_velocity keeps them non-empty here)
+            layout = physics._layout()
+            data = physics.data.ptr
+            body = arena.HUMAN_BODY
+            limit = body.mass * body.max_accel
+            for index, command in self._human_overrides.items():
+                axes = slice(2 * index + 2, 2 * index + 4)
+                velocity = data.qvel[layout["qvel_index"][axes]]
+                force = body.mass / body.servo_time_constant * (command - velocity)
+                data.ctrl[layout["ctrl_index"][axes]] = np.clip(force, -limit, limit)
 
     def run_humans_to_goals(self, physics: Physics, max_time: float = 1000.0) -> np.ndarray:
         """Simulates on after the episode until every human has reached its goal.
@@ -632,8 +765,19 @@ class CrowdNavTask(base.Task):
         max_time = validation.real("max_time", max_time, minimum=0.0)
         while (np.isnan(self.human_arrival_times[self.human_mask]).any()
                and physics.time() < max_time - 1e-9):
-            self.advance(physics, self.crowd_policy.robot_velocity)
+            self.advance(physics, self._continuation_velocity(physics))
         return self.human_arrival_times.copy()
+
+    def _continuation_velocity(self, physics: Physics) -> np.ndarray:
+        """The robot's ORCA velocity towards its goal after the episode (with force-model
+        humans, from an ORCA view of the current state that sees every human)."""
+        if self.human_model == "orca":
+            return self.crowd_policy.robot_velocity
+        view = HumanCrowdPolicy(self._radii, self._v_prefs, self._goals, self.human_mask,
+                                True, self.control_timestep, self.orca_precision,
+                                obstacles=self._obstacles)
+        view.velocities(physics.agent_positions(), physics.agent_velocities())
+        return view.robot_velocity
 
     def advance(self, physics: Physics, action) -> StepInfo:
         """One control step outside dm_control's episode bookkeeping: no time limit, no
@@ -661,6 +805,7 @@ class CrowdNavTask(base.Task):
         if velocity is None:
             self._human_overrides.pop(index, None)
             self._human_commands[index] = self._orca_commands[index]
+            self._set_pusher()
             return
         v = _real_array(velocity)
         if v is None or v.shape != (2,) or not np.all(np.isfinite(v)):
@@ -671,14 +816,14 @@ class CrowdNavTask(base.Task):
                              f"of {arena.CONTROL_LIMIT:g} m/s per axis")
         self._human_overrides[index] = v
         self._human_commands[index] = v
+        self._set_pusher()
 
     def _crowd_commands(self, positions, velocities) -> np.ndarray:
         """The humans' next commands from (1 + H, 2) agent states: the crowd's velocities
         under the task's reaction to the robot, with the overrides applied."""
         reaction = reactions.crowd_reaction(self.human_reaction, self.reaction_params,
                                             positions[None], velocities[None])
-        return self._apply_overrides(self.crowd_policy.velocities(positions, velocities,
-                                                                  reaction))
+        return self._apply_overrides(self._crowd_velocities(positions, velocities, reaction))
 
     def _apply_overrides(self, commands: np.ndarray) -> np.ndarray:
         """Keeps the humans' ORCA velocities and returns them with the overrides applied."""

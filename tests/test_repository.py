@@ -68,7 +68,8 @@ def _committed_results() -> list[Path]:
 
 #: Task arguments added after the committed results were written: their records lack them, and
 #: `TaskConfig.from_dict` gives them their defaults, which do what those tasks did.
-LATER_TASK_FIELDS = {"human_reaction", "reaction_params"}
+LATER_TASK_FIELDS = {"human_reaction", "reaction_params", "human_model", "human_model_params",
+                     "human_groups", "human_group_params"}
 
 
 def test_every_committed_result_records_its_full_task_config():
@@ -88,9 +89,12 @@ def test_every_committed_result_records_its_full_task_config():
         name = str(path.relative_to(ROOT))
         assert "task_config" in config and "task_version" in config, name
         kwargs = {k: v for k, v in config["task_kwargs"].items() if k != "random"}
-        assert fields - LATER_TASK_FIELDS <= set(config["task_config"]) <= fields, name
-        assert (TaskConfig.from_dict(config["task_config"])
-                == task_config(config["task"], **kwargs)), name
+        recorded = set(config["task_config"])
+        # Fields added after a file was written are absent from it; their defaults are what
+        # the task did then (`TaskConfig.from_dict`).
+        assert recorded <= fields and fields - recorded <= LATER_TASK_FIELDS, name
+        assert (TaskConfig.from_dict(config["task_config"]).to_dict()
+                == task_config(config["task"], **kwargs).to_dict()), name
         assert isinstance(config["task_version"], int), name
 
 

@@ -14,7 +14,8 @@ import re
 from collections.abc import Callable, Iterable
 
 from scr_mj import scenes
-from scr_mj.arena import DYNAMICS_MODES
+from scr_mj.arena import DYNAMICS_MODES, HUMAN_MODELS
+from scr_mj.reactions import REACTIONS
 from scr_mj.validation import (
     FINITE,
     NONNEGATIVE,
@@ -24,7 +25,6 @@ from scr_mj.validation import (
     UNIT_INTERVAL,
     Range,
 )
-from scr_mj.reactions import REACTIONS
 
 
 class Parser(argparse.ArgumentParser):
@@ -172,6 +172,20 @@ def reaction_kwargs(args) -> dict:
     """The task arguments of ``--human-reaction`` (none when it is not given)."""
     reaction = getattr(args, "human_reaction", None)
     return {} if reaction is None else {"human_reaction": reaction}
+
+
+def human_model_option(p) -> None:
+    """Adds ``--human-model``."""
+    p.add_argument("--human-model", default="orca", choices=HUMAN_MODELS,
+                   help="how the humans move: orca (CrowdNav's ORCA humans), sfm (the Social "
+                        "Force Model) or hsfm (the headed Social Force Model); see "
+                        "docs/human-models.md")
+
+
+def human_model_kwargs(args) -> dict:
+    """The task arguments of ``--human-model`` (none for the default, ORCA)."""
+    model = getattr(args, "human_model", "orca")
+    return {} if model == "orca" else {"human_model": model}
 
 
 def add_parser(subparsers, name: str, run: Callable | None,
