@@ -300,3 +300,39 @@ def test_the_cost_of_a_sweep_and_its_projection(local_sweep):
                                               2: cost["longest_run_seconds"]}
     assert 0 < cost["measured_wall_seconds"]
     assert "**Cost.** 2 finished runs" in (local_sweep["out"] / "tables.md").read_text()
+
+
+# -- the paper's sweep ---------------------------------------------------------------------------
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_SWEEP = ROOT / "sweeps" / "paper_seeds.toml"
+PAPER_POLICIES = ("sarl", "scr", "sarl_om")
+
+
+def test_the_paper_sweep_trains_each_run_as_its_shipped_seed_0_was_trained():
+    """Every setting of each run of sweeps/paper_seeds.toml is the shipped run's
+    (scr_mj/pretrained/POLICY/config.json) but the seed and the CPUs (workers, threads). A
+    setting the shipped config lacks was added to TrainConfig after that run: the sweep must
+    give it its default, which is what training did before the setting existed."""
+    from scr_mj.training.config import TrainConfig
+
+    sweep = load_sweep(PAPER_SWEEP)
+    # The cheapest first: the local backend trains the runs in this order.
+    assert [r.run_id for r in sweep.runs] == [f"{p}/seed{s}" for p in PAPER_POLICIES
+                                              for s in (1, 2)]
+    assert (sweep.evaluation.episodes, sweep.evaluation.settings, sweep.evaluation.weights) == (
+        500, ("visible", "invisible"), "final")
+    defaults = TrainConfig().to_dict()
+    for run in sweep.runs:
+        shipped = json.loads((ROOT / "scr_mj" / "pretrained" / run.policy / "config.json")
+                             .read_text())
+        resolved = run.train_config(cpus=2).to_dict()
+        assert set(shipped) <= set(resolved), run.run_id
+        for name, value in resolved.items():
+            if name == "seed":
+                assert (shipped[name], value) == (0, run.seed)
+            elif name in ("workers", "torch_threads"):
+                continue
+            elif name in shipped:
+                assert value == shipped[name], (run.run_id, name, value, shipped[name])
+            else:
+                assert value == defaults[name], (run.run_id, name, value)

@@ -142,7 +142,7 @@ def run_sweep(sweep: Sweep, out, backend: str = "local", address: str | None = N
           file=stream, flush=True)
     if dry_run:
         for p in planned:
-            print(f"  {p.entry.run_id}: {p.state}", file=stream)
+            print(f"  {p.entry.run_id}: {p.state}, in {p.folder}", file=stream)
         return 0
     out.mkdir(parents=True, exist_ok=True)
     folders.sweep_id(out)
