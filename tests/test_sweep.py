@@ -3,6 +3,7 @@ sweep that continues, and the Ray backend against the local one (tiny runs only)
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -318,9 +319,11 @@ def test_the_paper_sweep_trains_each_run_as_its_shipped_seed_0_was_trained():
     sweep = load_sweep(PAPER_SWEEP)
     # The cheapest first: the local backend trains the runs in this order.
     assert [r.run_id for r in sweep.runs] == [f"{p}/seed{s}" for p in PAPER_POLICIES
-                                              for s in (1, 2)]
+                                              for s in (0, 1, 2)]
+    assert [r.adopt for r in sweep.runs] == ["shipped", None, None] * 3
     assert (sweep.evaluation.episodes, sweep.evaluation.settings, sweep.evaluation.weights) == (
         500, ("visible", "invisible"), "final")
+    assert sweep.evaluation.reuse == (str(ROOT / "results"),)
     defaults = TrainConfig().to_dict()
     for run in sweep.runs:
         shipped = json.loads((ROOT / "scr_mj" / "pretrained" / run.policy / "config.json")
@@ -336,3 +339,128 @@ def test_the_paper_sweep_trains_each_run_as_its_shipped_seed_0_was_trained():
                 assert value == shipped[name], (run.run_id, name, value, shipped[name])
             else:
                 assert value == defaults[name], (run.run_id, name, value)
+
+
+def test_the_paper_sweep_adopts_the_shipped_runs_with_their_evaluations():
+    """Seed 0 of each policy is its shipped run, whose config and final weights pass the
+    adoption's checks, and whose shipped evaluations (paper-tables' results) are the sweep's
+    own: only sarl_om with the robot invisible is missing, which the sweep evaluates."""
+    from scr_mj.sweep import adopt
+
+    sweep = load_sweep(PAPER_SWEEP)
+    found = set()
+    for run in (r for r in sweep.runs if r.adopt):
+        source = adopt.check_source(run, sweep.evaluation)
+        assert source == ROOT / "scr_mj" / "pretrained" / run.policy
+        for setting in sweep.evaluation.settings:
+            path = ROOT / "results" / f"{run.policy}_dynamic_{setting}.json.gz"
+            if adopt.reusable(path, source / "policy.pt", setting, sweep.evaluation,
+                              "dynamic") is not None:
+                found.add((run.policy, setting))
+    assert found == {(p, s) for p in PAPER_POLICIES for s in ("visible", "invisible")} - {
+        ("sarl_om", "invisible")}
+    sarl = ROOT / "scr_mj" / "pretrained" / "sarl" / "policy.pt"
+    visible = ROOT / "results" / "sarl_dynamic_visible.json.gz"
+    assert adopt.reusable(visible, sarl, "invisible", sweep.evaluation, "dynamic") is None
+    assert adopt.reusable(visible, sarl, "visible", sweep.evaluation, "kinematic") is None
+
+
+# -- runs trained before: adopted as they are ----------------------------------------------------
+def _fake_shipped(local_sweep, tmp_path, **changes):
+    """A shipped-like folder (scr_mj/pretrained/sarl's files) made of the fixture's seed 0:
+    its config without a setting added since (as an older run's), final weights, a status as
+    the shipped ones have, and a result file of those weights in a results folder."""
+    run = local_sweep["out"] / "runs" / "sarl" / "seed0"
+    shipped = tmp_path / "shipped" / "sarl"
+    shipped.mkdir(parents=True)
+    config = json.loads((run / "config.json").read_text())
+    del config["empowerment_precision"]
+    config.update(changes)
+    (shipped / "config.json").write_text(json.dumps(config))
+    for name in ("policy.pt", "val.csv"):
+        (shipped / name).write_bytes((run / name).read_bytes())
+    (shipped / "status.json").write_text(json.dumps({
+        "final": True, "rl_episodes_done": 8, "rl_episodes_scheduled": 8,
+        "imitation_epochs_done": 1, "training_wall_clock_h": 0.01}))
+    results = tmp_path / "results"
+    results.mkdir()
+    visible = report.load_result(run / "test_visible.json.gz")
+    visible["config"]["training"] = config  # as the shipped weights' evaluation records it
+    report.write_result(results / "sarl_dynamic_visible.json.gz", visible)
+    # Another seed's evaluation in the same folder: not these weights, never taken.
+    decoy = local_sweep["out"] / "runs" / "sarl" / "seed1" / "test_invisible.json.gz"
+    (results / "sarl_dynamic_invisible.json.gz").write_bytes(decoy.read_bytes())
+    return shipped, results
+
+
+def _adopting_sweep(tmp_path, seeds="[0, 1]", adopt='{0 = "shipped"}'):
+    return load_sweep(write(tmp_path, f'seeds = {seeds}\n[[runs]]\npolicy = "sarl"\n'
+                           f'adopt = {adopt}\n' + TINY + 'reuse = ["results"]\n',
+                           "adopt.toml"))
+
+
+def test_a_shipped_run_joins_the_sweep_as_its_seed_0(local_sweep, tmp_path, monkeypatch,
+                                                     capsys):
+    import shutil
+
+    from scr_mj.sweep import adopt
+
+    shipped, results = _fake_shipped(local_sweep, tmp_path)
+    monkeypatch.setattr(adopt, "pretrained_path", lambda name: shipped.parent / name /
+                        "policy.pt")
+    sweep = _adopting_sweep(tmp_path)
+    assert [(r.run_id, r.adopt) for r in sweep.runs] == [("sarl/seed0", "shipped"),
+                                                         ("sarl/seed1", None)]
+    out = tmp_path / "out"
+    shutil.copytree(local_sweep["out"] / "runs" / "sarl" / "seed1", out / "runs/sarl/seed1")
+    assert run_sweep(sweep, out, cpus=1, dry_run=True) == 0
+    assert f"sarl/seed0: new (adopts {shipped})" in capsys.readouterr().out
+    assert run_sweep(sweep, out, cpus=1) == 0
+    assert "sarl/seed0: adopted from" in capsys.readouterr().out
+    folder = out / "runs" / "sarl" / "seed0"
+    status = folders.read_status(folder)
+    assert status["state"] == "done" and status["adopted"]["from"] == str(shipped)
+    assert status["adopted"]["results"] == {"visible": str(results /
+                                                          "sarl_dynamic_visible.json.gz")}
+    assert (folder / "policy.pt").read_bytes() == (shipped / "policy.pt").read_bytes()
+    # The visible evaluation is the shipped one; the invisible one the sweep made.
+    assert (folder / "test_visible.json.gz").read_bytes() == (
+        results / "sarl_dynamic_visible.json.gz").read_bytes()
+    invisible = report.load_result(folder / "test_invisible.json.gz")
+    assert invisible["config"]["weights_content_sha256"] == status["weights_content_sha256"]
+    assert invisible["config"]["training"] == json.loads((shipped / "config.json").read_text())
+    assert status["eval_seconds"].keys() == {"invisible"}
+    # One row per setting with both seeds, though seed 0's config lacks a newer setting.
+    tables = (out / "tables.md").read_text()
+    assert "| sarl (dynamic, visible) | 2 |" in tables
+    assert "| sarl (dynamic, invisible) | 2 |" in tables
+    assert "1 finished runs" in tables and "1 adopted run(s)" in tables
+    # Done: nothing is adopted or evaluated again.
+    stamps = {p: p.stat().st_mtime_ns for p in folder.iterdir()}
+    assert run_sweep(sweep, out, cpus=1) == 0
+    assert {p: p.stat().st_mtime_ns for p in folder.iterdir() if p.name != "status.json"} == {
+        p: t for p, t in stamps.items() if p.name != "status.json"}
+
+
+def test_an_adopted_run_trained_otherwise_is_refused(local_sweep, tmp_path, monkeypatch):
+    from scr_mj.sweep import adopt
+
+    shipped, _ = _fake_shipped(local_sweep, tmp_path, rl_lr=0.5)
+    monkeypatch.setattr(adopt, "pretrained_path", lambda name: shipped.parent / name /
+                        "policy.pt")
+    out = tmp_path / "out"
+    with pytest.raises(folders.RunFolderError, match=r"sarl/seed0 adopts .*shipped/sarl, whose "
+                       r"config.json disagrees .*rl_lr: 0.5 here, 0.001 in the sweep"):
+        run_sweep(_adopting_sweep(tmp_path), out, cpus=1)
+    assert not out.exists()  # before anything ran
+    (shipped / "config.json").write_text(json.dumps(
+        {**json.loads((shipped / "config.json").read_text()), "rl_lr": 0.001}))
+    (shipped / "status.json").write_text(json.dumps({"final": False, "rl_episodes_done": 3}))
+    with pytest.raises(folders.RunFolderError, match="weights are not final"):
+        plan(_adopting_sweep(tmp_path), out)
+    for adopt_text, needle in (('{2 = "shipped"}', "seed '2', which is not one of the run's "
+                                "seeds [0, 1]"),
+                               ('{0 = "nowhere"}', "seed 0's folder 'nowhere' does not exist")):
+        with pytest.raises(SweepFileError, match=re.escape("adopt.toml, line 4: adopt")
+                           + ".*" + re.escape(needle)):
+            _adopting_sweep(tmp_path, adopt=adopt_text)

@@ -9,6 +9,7 @@ claim (SCR against SARL and SARL with the maps, on the same scenes, over seeds).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,15 +18,34 @@ from scr_mj import atomic
 from scr_mj.evaluation import paper, report, statistics
 from scr_mj.evaluation.paper_tables import CLAIM_BASELINES, CLAIM_FIGURES
 from scr_mj.sweep import folders
+from scr_mj.training.config import TrainConfig
 
 TABLES = "tables.md"
 SUMMARY = "summary.json"
 FIGURES = {"table1.png": paper.TABLE1_COLUMNS, "table2.png": paper.TABLE2_COLUMNS}
 
 
+def with_defaults(result: dict) -> dict:
+    """`result` with the training settings it records completed by the defaults of those it
+    lacks (settings added to `TrainConfig` after the run was trained, which trained as their
+    defaults do: the rule of a resumed training and of `folders.setting_differences`), so
+    that a run trained before a setting existed shares its table row with the runs trained
+    since (the shipped seed 0 with the sweep's seeds 1 and 2, say). The file is not
+    changed."""
+    training = result["config"].get("training")
+    if not isinstance(training, dict) or "policy" not in training:
+        return result
+    missing = {f.name: f.default for f in dataclasses.fields(TrainConfig)
+               if f.name not in training}
+    if not missing:
+        return result
+    return {**result, "config": {**result["config"], "training": {**training, **missing}}}
+
+
 def collect(paths: Sequence) -> tuple[list[dict], list[Path]]:
     """The evaluations of the finished runs under `paths` (sweep or run folders; result
-    files are taken as they are) and the run folders left out as unfinished.
+    files are taken as they are) and the run folders left out as unfinished. Each
+    result's training settings are completed by their defaults (`with_defaults`).
 
     Raises:
         ValueError: a path that does not exist, or an unreadable result file.
@@ -33,7 +53,7 @@ def collect(paths: Sequence) -> tuple[list[dict], list[Path]]:
     results, unfinished = [], []
     for path in map(Path, paths):
         if path.is_file():
-            results.append(report.load_result(path))
+            results.append(with_defaults(report.load_result(path)))
             continue
         if not path.is_dir():
             raise ValueError(f"{path} does not exist")
@@ -46,7 +66,7 @@ def collect(paths: Sequence) -> tuple[list[dict], list[Path]]:
             if not folders.is_done(folder, evaluation):
                 unfinished.append(folder)
                 continue
-            results += [report.load_result(folders.result_path(folder, setting))
+            results += [with_defaults(report.load_result(folders.result_path(folder, setting)))
                         for setting in evaluation.settings]
     return results, unfinished
 
@@ -75,11 +95,16 @@ def timing(paths: Sequence, slots_per_machine: int = 1,
     longest of their own times, the measured wall clock from the first start to the last
     finish (it includes any pause between attempts), and the projected wall clock on each
     number of `machines` with `slots_per_machine` runs at a time each (`projected_wall`,
-    assuming each run takes as long there as it did here). None without such runs."""
+    assuming each run takes as long there as it did here). Adopted runs (trained before,
+    not by the sweep) are counted apart (``adopted_runs``). None without such runs."""
     seconds, starts, ends = [], [], []
+    adopted = 0
     for path in map(Path, paths):
         for run_file in sorted(path.rglob(folders.RUN_FILE)) if path.is_dir() else ():
             status = folders.read_status(run_file.parent)
+            if status.get("adopted"):
+                adopted += status.get("state") == "done"
+                continue
             own = run_seconds(status) if status.get("state") == "done" else None
             if own is None:
                 continue
@@ -89,7 +114,7 @@ def timing(paths: Sequence, slots_per_machine: int = 1,
     if not seconds:
         return None
     measured = (max(ends) - min(starts)) if None not in starts + ends else None
-    return {"runs": len(seconds), "run_seconds_sum": sum(seconds),
+    return {"runs": len(seconds), "adopted_runs": adopted, "run_seconds_sum": sum(seconds),
             "longest_run_seconds": max(seconds), "measured_wall_seconds": measured,
             "slots_per_machine": slots_per_machine,
             "projected_wall_seconds": {m: projected_wall(seconds, m * slots_per_machine)
@@ -104,6 +129,9 @@ def timing_markdown(cost: dict) -> str:
     text = (f"**Cost.** {cost['runs']} finished runs; their own times (training clock and "
             f"evaluations) sum to {hours(cost['run_seconds_sum'])}, the longest "
             f"{hours(cost['longest_run_seconds'])}.")
+    if cost.get("adopted_runs"):
+        text += (f" Besides them, {cost['adopted_runs']} adopted run(s), trained before the "
+                 "sweep, are not counted.")
     if cost["measured_wall_seconds"] is not None:
         text += (f" Measured wall clock, first start to last finish: "
                  f"{hours(cost['measured_wall_seconds'])}.")

@@ -27,7 +27,6 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from scr_mj import atomic
 from scr_mj.sweep import folders
 
 #: How often (s) the driver looks at the running runs.
@@ -148,9 +147,11 @@ def run_local(runs: Sequence[tuple[str, Path]], cpus: int = 2,
 
 
 # -- Ray ----------------------------------------------------------------------------------------
-def _ray_job(run_id: str, run_json: bytes, root: str, token: str, cpus: int, board) -> dict:
+def _ray_job(run_id: str, given: dict[str, bytes], root: str, token: str, cpus: int,
+             board) -> dict:
     """The body of a run's Ray task: the job in the sweep's folder if this worker sees it,
-    else in a scratch folder, whose product it returns."""
+    else in a scratch folder holding the files `given` (`_given`), whose product it
+    returns."""
     shared_folder = Path(root) / folders.RUNS_DIR / run_id
     marker = Path(root) / folders.MARKER
     shared = marker.is_file() and marker.read_text().strip() == token
@@ -158,9 +159,7 @@ def _ray_job(run_id: str, run_json: bytes, root: str, token: str, cpus: int, boa
                                            / run_id)
     folder.mkdir(parents=True, exist_ok=True)
     if not shared:
-        path = folder / folders.RUN_FILE
-        if not path.is_file() or path.read_bytes() != run_json:
-            atomic.write_bytes(path, run_json)
+        folders.write_product(folder, given)
     start = time.time()
     process = _start(folder, cpus)
     while process.poll() is None:
@@ -171,6 +170,16 @@ def _ray_job(run_id: str, run_json: bytes, root: str, token: str, cpus: int, boa
             "host": os.uname().nodename,
             "log_tail": "" if code == 0 else folders.log_tail(folder),
             "files": {} if shared else folders.product_files(folder)}
+
+
+def _given(folder) -> dict[str, bytes]:
+    """What a worker that does not see the sweep's folder needs of a run: its ``run.json``,
+    and the product of a run trained already (an adopted run, or one whose evaluation is
+    missing), which it then only evaluates."""
+    folder = Path(folder)
+    if folders.is_trained(folder):
+        return folders.product_files(folder)
+    return {folders.RUN_FILE: (folder / folders.RUN_FILE).read_bytes()}
 
 
 def run_ray(runs: Sequence[tuple[str, Path]], root, cpus: int = 2, address: str | None = None,
@@ -223,9 +232,8 @@ def run_ray(runs: Sequence[tuple[str, Path]], root, cpus: int = 2, address: str 
     board = Board.remote()
     pending = {}
     for run_id, folder in runs:
-        run_json = (Path(folder) / folders.RUN_FILE).read_bytes()
-        pending[task.remote(run_id, run_json, str(root.resolve()), token, cpus, board)] = (
-            run_id, Path(folder))
+        pending[task.remote(run_id, _given(folder), str(root.resolve()), token, cpus,
+                            board)] = (run_id, Path(folder))
     outcomes: dict[str, Outcome] = {}
     try:
         while pending:

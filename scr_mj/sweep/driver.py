@@ -1,10 +1,13 @@
 """`scr-mj sweep`: plan a sweep's runs, run those not finished, and aggregate them.
 
 The plan checks every run folder against the sweep file before anything runs (a folder made
-for another training is refused), so that a sweep is idempotent: a finished run is never
-redone, a run killed half-way resumes from its checkpoint, and a run whose evaluation is
-missing is only evaluated. Progress is printed per run and overall; a run that fails is
-reported with the tail of its log, the others go on, and the sweep's exit code says so.
+for another training is refused, as is a run trained before that a run would adopt but that
+was trained otherwise), so that a sweep is idempotent: a finished run is never redone, a run
+killed half-way resumes from its checkpoint, and a run whose evaluation is missing is only
+evaluated. Adopted runs (`scr_mj.sweep.adopt`) are copied in first; runs that need only
+their evaluations go before those that need training. Progress is printed per run and
+overall; a run that fails is reported with the tail of its log, the others go on, and the
+sweep's exit code says so.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import time
 from pathlib import Path
 
 from scr_mj import atomic
-from scr_mj.sweep import backends, folders
+from scr_mj.sweep import adopt, backends, folders
 from scr_mj.sweep.aggregate import aggregate
 from scr_mj.sweep.spec import Sweep
 
@@ -45,6 +48,8 @@ def plan(sweep: Sweep, out) -> list[Planned]:
         folder = folders.run_folder(out, entry)
         try:
             folders.check_folder(folder, entry)
+            if entry.adopt is not None and not (folder / folders.RUN_FILE).is_file():
+                adopt.check_source(entry, sweep.evaluation)
         except folders.RunFolderError as error:
             problems.append(str(error))
             continue
@@ -142,13 +147,22 @@ def run_sweep(sweep: Sweep, out, backend: str = "local", address: str | None = N
           file=stream, flush=True)
     if dry_run:
         for p in planned:
-            print(f"  {p.entry.run_id}: {p.state}, in {p.folder}", file=stream)
+            adopts = f" (adopts {adopt.source_folder(p.entry)})" if (
+                p.entry.adopt is not None and p.state == "new") else ""
+            print(f"  {p.entry.run_id}: {p.state}{adopts}, in {p.folder}", file=stream)
         return 0
     out.mkdir(parents=True, exist_ok=True)
     folders.sweep_id(out)
     write_plan(sweep, out)
     for p in todo:
-        folders.write_run(p.folder, p.entry, sweep.evaluation)
+        if p.entry.adopt is not None and p.state == "new":
+            p.state = adopt.adopt(p.folder, p.entry, sweep.evaluation)["state"]
+            print(f"  {p.entry.run_id}: adopted from {adopt.source_folder(p.entry)} "
+                  f"({'evaluated' if p.state == 'done' else 'to be evaluated'})", file=stream)
+        else:
+            folders.write_run(p.folder, p.entry, sweep.evaluation)
+    # Evaluations only (adopted or trained runs) before trainings; else the file's order.
+    todo = sorted((p for p in todo if p.state != "done"), key=lambda p: p.state != "trained")
     progress = Progress(len(planned), len(planned) - len(todo), quiet=quiet, stream=stream)
     runs = [(p.entry.run_id, p.folder) for p in todo]
     if backend == "local":

@@ -121,7 +121,7 @@ def write_run(folder, entry: RunEntry, evaluation: Evaluation) -> None:
     atomic.write_text(folder / RUN_FILE, json.dumps(data, indent=1) + "\n")
 
 
-def _differences(recorded: dict, wanted: dict) -> list[str]:
+def setting_differences(recorded: dict, wanted: dict) -> list[str]:
     """The settings a folder's record and the sweep's entry disagree on. A setting the
     record lacks (made before the setting existed) agrees if the entry has its default."""
     defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
@@ -154,13 +154,13 @@ def check_folder(folder, entry: RunEntry) -> None:
     recorded = _read_json(run_file, "sweep entry")
     if recorded.get("format") != RUN_FORMAT:
         raise RunFolderError(f"{run_file}: not a sweep run's {RUN_FILE}")
-    differences = _differences(recorded.get("identity", {}), wanted)
+    differences = setting_differences(recorded.get("identity", {}), wanted)
     if differences:
         raise RunFolderError(f"{folder} was made for another run ({'; '.join(differences)}); "
                              "it is not reused: move it away or choose another --out")
     config = _read_json(folder / layout.CONFIG_NAME, "training config")
     if config:
-        differences = _differences(identity(config), wanted)
+        differences = setting_differences(identity(config), wanted)
         if differences:
             raise RunFolderError(f"{folder}/{layout.CONFIG_NAME} disagrees with the sweep's entry "
                                  f"({'; '.join(differences)}); it is not reused")

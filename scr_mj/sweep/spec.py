@@ -21,11 +21,18 @@ A TOML file of policies x seeds x settings::
     scr_blend = "additive_centered"
     scr_beta = [0.1, 0.3]             # any setting may be a list: the product is swept
     seeds = [0, 1, 2, 3, 4]
+    adopt = {0 = "shipped"}           # seed 0 is a run trained before: adopted, not trained
 
 Every run is one `TrainConfig` (the schedule's settings, then ``[settings]``, then the run's
 own) and one seed. Its folder is ``runs/VARIANT/seedN``: VARIANT is the run's ``name`` (else
 its policy), followed by ``-key=value`` for each setting the run table lists several values
 of. Everything is checked before anything runs: an error names the file's line.
+
+``adopt`` maps seeds of the run table to runs trained before, which join the sweep as they are
+(`scr_mj.sweep.adopt`): ``"shipped"`` (the policy's shipped run, ``scr_mj/pretrained/POLICY``)
+or the folder of a `scr-mj train` run (relative to the sweep file). ``[evaluate] reuse`` names
+folders of result files that such a run's evaluations may be taken from, when they evaluated
+exactly its weights as the sweep would.
 """
 
 from __future__ import annotations
@@ -48,9 +55,11 @@ from scr_mj.training.config import SCHEDULES, SEEDS, TrainConfig
 #: CPUs each run gets (`RunEntry.train_config`).
 MANAGED = ("seed", "workers", "torch_threads")
 #: Keys of a ``[[runs]]`` table that are not `TrainConfig` settings.
-RUN_KEYS = ("policy", "seeds", "schedule", "name")
+RUN_KEYS = ("policy", "seeds", "schedule", "name", "adopt")
 TOP_KEYS = ("seeds", "settings", "evaluate", "runs")
-EVALUATE_KEYS = ("episodes", "settings", "weights")
+EVALUATE_KEYS = ("episodes", "settings", "weights", "reuse")
+#: ``adopt``'s name for a policy's shipped run.
+SHIPPED = "shipped"
 EVALUATION_SETTINGS = {"visible": True, "invisible": False}
 WEIGHTS = ("final", "best")
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
@@ -70,6 +79,8 @@ class Evaluation:
     episodes: int = 500
     settings: tuple[str, ...] = ("visible", "invisible")
     weights: str = "final"
+    #: Folders of earlier result files an adopted run's evaluations may be taken from.
+    reuse: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         return {"episodes": self.episodes, "settings": list(self.settings),
@@ -87,6 +98,8 @@ class RunEntry:
             without the seed, workers and threads.
         schedule: the named schedule the settings started from.
         line: the line of the run's ``[[runs]]`` table in the sweep file.
+        adopt: the run trained before that this run is (``"shipped"``, or the absolute path
+            of a training's folder), None for a run the sweep trains.
     """
 
     variant: str
@@ -94,6 +107,7 @@ class RunEntry:
     settings: dict
     schedule: str = "default"
     line: int = 0
+    adopt: str | None = None
 
     @property
     def policy(self) -> str:
@@ -115,13 +129,16 @@ class RunEntry:
         return identity(self.train_config(1).to_dict())
 
     def to_dict(self) -> dict:
-        return {"variant": self.variant, "seed": self.seed, "schedule": self.schedule,
+        data = {"variant": self.variant, "seed": self.seed, "schedule": self.schedule,
                 "settings": dict(self.settings)}
+        if self.adopt is not None:
+            data["adopt"] = self.adopt
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> RunEntry:
         return cls(variant=data["variant"], seed=data["seed"], settings=dict(data["settings"]),
-                   schedule=data.get("schedule", "default"))
+                   schedule=data.get("schedule", "default"), adopt=data.get("adopt"))
 
 
 def identity(config: dict) -> dict:
@@ -245,11 +262,13 @@ def load_sweep(path) -> Sweep:
         raise SweepFileError(f"{path}: not a UTF-8 text file ({error})") from None
     except tomllib.TOMLDecodeError as error:
         raise SweepFileError(f"{path}: not a valid TOML file: {error}") from None
-    return parse_sweep(data, text, str(path))
+    return parse_sweep(data, text, str(path), base=path.parent)
 
 
-def parse_sweep(data: dict, text: str = "", source: str = "sweep file") -> Sweep:
-    """Checks a sweep file's parsed contents (`load_sweep`); `text` locates the lines."""
+def parse_sweep(data: dict, text: str = "", source: str = "sweep file", base=".") -> Sweep:
+    """Checks a sweep file's parsed contents (`load_sweep`); `text` locates the lines and
+    the paths it names are relative to folder `base`."""
+    base = Path(base)
     lines = _Lines(text)
 
     def fail(line: int, message: str):
@@ -272,7 +291,7 @@ def parse_sweep(data: dict, text: str = "", source: str = "sweep file") -> Sweep
         if key == "policy":
             fail(line, "the policy belongs in each [[runs]] table, not in [settings]")
         _check_setting(key, value, line, fail)
-    evaluation = _evaluation(data.get("evaluate", {}), lines, fail)
+    evaluation = _evaluation(data.get("evaluate", {}), lines, fail, base)
     tables = data.get("runs")
     if not tables:
         fail(0, "no [[runs]] table: name at least one policy to train")
@@ -301,6 +320,8 @@ def parse_sweep(data: dict, text: str = "", source: str = "sweep file") -> Sweep
             seeds = default_seeds
         else:
             fail(header, "no seeds: give `seeds = [...]` at the top of the file or in the run")
+        adopted = _adopt(table.get("adopt"), seeds, lines.of("runs", index, "adopt"), fail,
+                         base)
         for schedule in _as_list(table.get("schedule", shared.get("schedule", "default"))):
             if not isinstance(schedule, str) or schedule not in SCHEDULES:
                 where = lines.of("runs", index, "schedule") if "schedule" in table else (
@@ -326,7 +347,7 @@ def parse_sweep(data: dict, text: str = "", source: str = "sweep file") -> Sweep
             variant += "".join(f"-{k}={v}" for k, v in chosen.items() if k != "policy")
             for seed in seeds:
                 entry = RunEntry(variant=variant, seed=seed, settings=settings,
-                                 schedule=schedule, line=header)
+                                 schedule=schedule, line=header, adopt=adopted.get(seed))
                 try:
                     key = repr(sorted(entry.identity().items()))
                 except ValueError as error:
@@ -387,7 +408,34 @@ def _seeds(value, line: int, fail) -> list[int]:
     return list(value)
 
 
-def _evaluation(table, lines: _Lines, fail) -> Evaluation:
+def _adopt(table, seeds: list[int], line: int, fail, base: Path) -> dict[int, str]:
+    """``adopt``'s {seed: "shipped" or a training folder's absolute path}."""
+    if table is None:
+        return {}
+    if not isinstance(table, dict) or not table:
+        fail(line, f'adopt must be a table of seeds, e.g. {{0 = "{SHIPPED}"}}, got {table!r}')
+    out = {}
+    for key, source in table.items():
+        try:
+            seed = int(key)
+        except ValueError:
+            seed = None
+        if seed is None or str(seed) != key or seed not in seeds:
+            fail(line, f"adopt names seed {key!r}, which is not one of the run's seeds {seeds}")
+        if not isinstance(source, str) or not source:
+            fail(line, f'adopt: seed {seed} must name "{SHIPPED}" or a training folder, got '
+                 f"{source!r}")
+        if source == SHIPPED:
+            out[seed] = SHIPPED
+            continue
+        folder = (base / source).resolve()
+        if not folder.is_dir():
+            fail(line, f"adopt: seed {seed}'s folder {source!r} does not exist ({folder})")
+        out[seed] = str(folder)
+    return out
+
+
+def _evaluation(table, lines: _Lines, fail, base: Path = Path(".")) -> Evaluation:
     if not isinstance(table, dict):
         fail(lines.of("evaluate"), "[evaluate] must be a table")
     for key in table:
@@ -409,5 +457,17 @@ def _evaluation(table, lines: _Lines, fail) -> Evaluation:
     if weights not in WEIGHTS:
         fail(lines.of("evaluate", "weights"), f"weights must be one of {WEIGHTS}, got "
              f"{weights!r}")
-    return Evaluation(episodes=episodes, settings=tuple(settings), weights=weights)
+    reuse = table.get("reuse", [])
+    if not isinstance(reuse, list) or not all(isinstance(r, str) and r for r in reuse):
+        fail(lines.of("evaluate", "reuse"), f"reuse must list folders of result files, got "
+             f"{reuse!r}")
+    folders = []
+    for name in reuse:
+        folder = (base / name).resolve()
+        if not folder.is_dir():
+            fail(lines.of("evaluate", "reuse"), f"reuse: folder {name!r} does not exist "
+                 f"({folder})")
+        folders.append(str(folder))
+    return Evaluation(episodes=episodes, settings=tuple(settings), weights=weights,
+                      reuse=tuple(folders))
 
