@@ -125,9 +125,15 @@ def save_torch(path, data, compress: bool = False) -> None:
     buffer = io.BytesIO()
     torch.save(data, buffer)
     raw = buffer.getvalue()
-    if compress:
-        raw = lzma.compress(raw, format=lzma.FORMAT_XZ, filters=_XZ_FILTERS)
-    atomic.write_bytes(path, raw)
+    atomic.write_bytes(path, compressed(raw) if compress else raw)
+
+
+def compressed(raw: bytes) -> bytes:
+    """A torch file's bytes xz-compressed as ``save_torch(compress=True)`` writes them
+    (unchanged if they are compressed already); `load_torch` reads either."""
+    if raw.startswith(XZ_MAGIC):
+        return raw
+    return lzma.compress(raw, format=lzma.FORMAT_XZ, filters=_XZ_FILTERS)
 
 
 def load_torch(path, what: str = "checkpoint"):

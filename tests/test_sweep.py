@@ -464,3 +464,75 @@ def test_an_adopted_run_trained_otherwise_is_refused(local_sweep, tmp_path, monk
         with pytest.raises(SweepFileError, match=re.escape("adopt.toml, line 4: adopt")
                            + ".*" + re.escape(needle)):
             _adopting_sweep(tmp_path, adopt=adopt_text)
+
+
+# -- carrying runs to another machine -------------------------------------------------------------
+def test_a_run_carried_to_another_machine_goes_on_from_its_checkpoint(local_sweep, tmp_path):
+    """A run killed in training is exported (checkpoint and logs, no replay memory, no file
+    over the limit) beside a finished one, restored into a fresh sweep folder, and goes on
+    from its checkpoint there: its imitation and RL episodes so far are not redone."""
+    import shutil
+
+    from scr_mj import run_folder
+    from scr_mj.sweep import carry
+
+    sweep_file = write(tmp_path, 'seeds = [0, 3]\n[[runs]]\npolicy = "sarl"\n' + TINY,
+                       "carry.toml")
+    sweep = load_sweep(sweep_file)
+    here, there = tmp_path / "here", tmp_path / "there"
+    shutil.copytree(local_sweep["out"] / "runs/sarl/seed0", here / "runs/sarl/seed0")
+    command = [sys.executable, "-c", "import sys; from scr_mj.sweep import load_sweep, "
+               f"run_sweep; sys.exit(run_sweep(load_sweep({str(sweep_file)!r}), "
+               f"{str(here)!r}, cpus=1, quiet=True))"]
+    driver = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    folder = here / "runs/sarl/seed3"
+    deadline = time.time() + 600
+    while time.time() < deadline and driver.poll() is None:
+        if folders.progress(folder).startswith("RL episode"):
+            break
+        time.sleep(0.1)
+    assert driver.poll() is None, "the sweep ended before it could be killed"
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait()
+    assert [p.state for p in plan(sweep, here)] == ["done", "started"]
+
+    dest = tmp_path / "carried"
+    manifest = carry.export_runs(sweep, here, dest, limit=300_000)
+    assert set(manifest["runs"]) == {"sarl/seed0", "sarl/seed3"}
+    names = {p.relative_to(dest).as_posix(): p.stat().st_size for p in dest.rglob("*")
+             if p.is_file()}
+    assert max(names.values()) <= 300_000
+    assert not [n for n in names if n.endswith(("checkpoint.pt", ".npz")) or "validated" in n]
+    assert "sarl/seed3/checkpoint.pt.part001" in names  # cut into pieces
+    assert "sarl/seed0/policy.pt.part001" in names and "sarl/seed0/test_visible.json.gz" in names
+    carried_rows = run_folder.read_log(folder / "log.csv")
+
+    assert carry.restore_runs(dest, there) == {"sarl/seed0": "restored",
+                                               "sarl/seed3": "restored"}
+    assert [p.state for p in plan(sweep, there)] == ["done", "started"]
+    assert carry.restore_runs(dest, there)["sarl/seed3"] == "kept"
+    assert run_sweep(sweep, there, cpus=1, quiet=True) == 0
+    moved = there / "runs/sarl/seed3"
+    text = (moved / "sweep.log").read_text()
+    assert "resumed at stage" in text and "continuing with an empty replay memory" in text
+    assert "demonstrations" not in text  # the imitation is not redone
+    episode = int(re.search(r"resumed at stage rl, imitation epoch 1, RL episode (\d+)",
+                            text).group(1))
+    rows = run_folder.read_log(moved / "log.csv")
+    resumed = [(r["stage"], int(r["index"])) for r in rows]
+    assert resumed == [("il", 0), *(("rl", i) for i in range(8))]  # each once, in order
+    assert rows[:1 + episode] == carried_rows[:1 + episode]  # kept, not trained again
+    assert float(rows[1 + episode]["elapsed_s"]) >= float(rows[episode]["elapsed_s"])
+    status = folders.read_status(moved)
+    assert status["state"] == "done" and status["attempts"] == 2
+    # The finished run was not run again, and its compressed weights are the same weights.
+    assert not (there / "runs/sarl/seed0/sweep.log").exists()
+    assert folders.read_status(there / "runs/sarl/seed0")["weights_content_sha256"] == (
+        folders.weights_content_hash(here / "runs/sarl/seed0/policy.pt"))
+    # A damaged piece is named, and nothing of its run is written.
+    piece = dest / "sarl/seed3/checkpoint.pt.part000"
+    piece.write_bytes(b"x" + piece.read_bytes()[1:])
+    with pytest.raises(ValueError, match=r"sarl/seed3/checkpoint.pt: not the file exported"):
+        carry.restore_runs(dest, tmp_path / "elsewhere")
+    assert not (tmp_path / "elsewhere/runs/sarl/seed3").exists()
