@@ -440,6 +440,15 @@ def test_a_shipped_run_joins_the_sweep_as_its_seed_0(local_sweep, tmp_path, monk
     assert run_sweep(sweep, out, cpus=1) == 0
     assert {p: p.stat().st_mtime_ns for p in folder.iterdir() if p.name != "status.json"} == {
         p: t for p, t in stamps.items() if p.name != "status.json"}
+    # An adoption cut short (killed before the weights and status were copied) is done
+    # again, never trained.
+    (folder / "status.json").unlink()
+    (folder / "policy.pt").unlink()
+    assert [p.state for p in plan(sweep, out)] == ["started", "done"]
+    assert run_sweep(sweep, out, cpus=1) == 0
+    assert folders.read_status(folder)["state"] == "done"
+    assert "demonstrations" not in (folder / "sweep.log").read_text()
+    assert (folder / "policy.pt").read_bytes() == (shipped / "policy.pt").read_bytes()
 
 
 def test_an_adopted_run_trained_otherwise_is_refused(local_sweep, tmp_path, monkeypatch):

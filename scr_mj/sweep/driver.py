@@ -48,7 +48,7 @@ def plan(sweep: Sweep, out) -> list[Planned]:
         folder = folders.run_folder(out, entry)
         try:
             folders.check_folder(folder, entry)
-            if entry.adopt is not None and not (folder / folders.RUN_FILE).is_file():
+            if _to_adopt(entry, folder):
                 adopt.check_source(entry, sweep.evaluation)
         except folders.RunFolderError as error:
             problems.append(str(error))
@@ -57,6 +57,12 @@ def plan(sweep: Sweep, out) -> list[Planned]:
     if problems:
         raise folders.RunFolderError("\n".join(problems))
     return planned
+
+
+def _to_adopt(entry, folder: Path) -> bool:
+    """Whether `entry` adopts an earlier training not yet (or not wholly) copied into its
+    `folder`: an adopted run is never trained."""
+    return entry.adopt is not None and not folders.is_trained(folder)
 
 
 class Progress:
@@ -147,15 +153,15 @@ def run_sweep(sweep: Sweep, out, backend: str = "local", address: str | None = N
           file=stream, flush=True)
     if dry_run:
         for p in planned:
-            adopts = f" (adopts {adopt.source_folder(p.entry)})" if (
-                p.entry.adopt is not None and p.state == "new") else ""
+            adopts = f" (adopts {adopt.source_folder(p.entry)})" if _to_adopt(
+                p.entry, p.folder) else ""
             print(f"  {p.entry.run_id}: {p.state}{adopts}, in {p.folder}", file=stream)
         return 0
     out.mkdir(parents=True, exist_ok=True)
     folders.sweep_id(out)
     write_plan(sweep, out)
     for p in todo:
-        if p.entry.adopt is not None and p.state == "new":
+        if _to_adopt(p.entry, p.folder):
             p.state = adopt.adopt(p.folder, p.entry, sweep.evaluation)["state"]
             print(f"  {p.entry.run_id}: adopted from {adopt.source_folder(p.entry)} "
                   f"({'evaluated' if p.state == 'done' else 'to be evaluated'})", file=stream)

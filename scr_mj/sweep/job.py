@@ -38,6 +38,9 @@ def run_job(folder, cpus: int = 2, progress: bool = False) -> dict:
     folders.update_status(folder, host=socket.gethostname(), cpus=cpus, error=None,
                           started=previous.get("started", time.time()),
                           attempts=previous.get("attempts", 0) + 1)
+    if not folders.is_trained(folder) and entry.adopt is not None:
+        raise RuntimeError(f"{folder} adopts a run trained before ({entry.adopt}) but does not "
+                           "hold it: run the sweep again to copy it in (it is never trained)")
     if not folders.is_trained(folder):
         folders.update_status(folder, state="training", final=False,
                               rl_episodes_scheduled=config.episodes)
