@@ -3,6 +3,7 @@ sweep that continues, and the Ray backend against the local one (tiny runs only)
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -300,3 +301,247 @@ def test_the_cost_of_a_sweep_and_its_projection(local_sweep):
                                               2: cost["longest_run_seconds"]}
     assert 0 < cost["measured_wall_seconds"]
     assert "**Cost.** 2 finished runs" in (local_sweep["out"] / "tables.md").read_text()
+
+
+# -- the paper's sweep ---------------------------------------------------------------------------
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_SWEEP = ROOT / "sweeps" / "paper_seeds.toml"
+PAPER_POLICIES = ("sarl", "scr", "sarl_om")
+
+
+def test_the_paper_sweep_trains_each_run_as_its_shipped_seed_0_was_trained():
+    """Every setting of each run of sweeps/paper_seeds.toml is the shipped run's
+    (scr_mj/pretrained/POLICY/config.json) but the seed and the CPUs (workers, threads). A
+    setting the shipped config lacks was added to TrainConfig after that run: the sweep must
+    give it its default, which is what training did before the setting existed."""
+    from scr_mj.training.config import TrainConfig
+
+    sweep = load_sweep(PAPER_SWEEP)
+    # The cheapest first: the local backend trains the runs in this order.
+    assert [r.run_id for r in sweep.runs] == [f"{p}/seed{s}" for p in PAPER_POLICIES
+                                              for s in (0, 1, 2)]
+    assert [r.adopt for r in sweep.runs] == ["shipped", None, None] * 3
+    assert (sweep.evaluation.episodes, sweep.evaluation.settings, sweep.evaluation.weights) == (
+        500, ("visible", "invisible"), "final")
+    assert sweep.evaluation.reuse == (str(ROOT / "results"),)
+    defaults = TrainConfig().to_dict()
+    for run in sweep.runs:
+        shipped = json.loads((ROOT / "scr_mj" / "pretrained" / run.policy / "config.json")
+                             .read_text())
+        resolved = run.train_config(cpus=2).to_dict()
+        assert set(shipped) <= set(resolved), run.run_id
+        for name, value in resolved.items():
+            if name == "seed":
+                assert (shipped[name], value) == (0, run.seed)
+            elif name in ("workers", "torch_threads"):
+                continue
+            elif name in shipped:
+                assert value == shipped[name], (run.run_id, name, value, shipped[name])
+            else:
+                assert value == defaults[name], (run.run_id, name, value)
+
+
+def test_the_paper_sweep_adopts_the_shipped_runs_with_their_evaluations():
+    """Seed 0 of each policy is its shipped run, whose config and final weights pass the
+    adoption's checks, and whose shipped evaluations (paper-tables' results) are the sweep's
+    own: only sarl_om with the robot invisible is missing, which the sweep evaluates."""
+    from scr_mj.sweep import adopt
+
+    sweep = load_sweep(PAPER_SWEEP)
+    found = set()
+    for run in (r for r in sweep.runs if r.adopt):
+        source = adopt.check_source(run, sweep.evaluation)
+        assert source == ROOT / "scr_mj" / "pretrained" / run.policy
+        for setting in sweep.evaluation.settings:
+            path = ROOT / "results" / f"{run.policy}_dynamic_{setting}.json.gz"
+            if adopt.reusable(path, source / "policy.pt", setting, sweep.evaluation,
+                              "dynamic") is not None:
+                found.add((run.policy, setting))
+    assert found == {(p, s) for p in PAPER_POLICIES for s in ("visible", "invisible")} - {
+        ("sarl_om", "invisible")}
+    sarl = ROOT / "scr_mj" / "pretrained" / "sarl" / "policy.pt"
+    visible = ROOT / "results" / "sarl_dynamic_visible.json.gz"
+    assert adopt.reusable(visible, sarl, "invisible", sweep.evaluation, "dynamic") is None
+    assert adopt.reusable(visible, sarl, "visible", sweep.evaluation, "kinematic") is None
+
+
+# -- runs trained before: adopted as they are ----------------------------------------------------
+def _fake_shipped(local_sweep, tmp_path, **changes):
+    """A shipped-like folder (scr_mj/pretrained/sarl's files) made of the fixture's seed 0:
+    its config without a setting added since (as an older run's), final weights, a status as
+    the shipped ones have, and a result file of those weights in a results folder."""
+    run = local_sweep["out"] / "runs" / "sarl" / "seed0"
+    shipped = tmp_path / "shipped" / "sarl"
+    shipped.mkdir(parents=True)
+    config = json.loads((run / "config.json").read_text())
+    del config["empowerment_precision"]
+    config.update(changes)
+    (shipped / "config.json").write_text(json.dumps(config))
+    for name in ("policy.pt", "val.csv"):
+        (shipped / name).write_bytes((run / name).read_bytes())
+    (shipped / "status.json").write_text(json.dumps({
+        "final": True, "rl_episodes_done": 8, "rl_episodes_scheduled": 8,
+        "imitation_epochs_done": 1, "training_wall_clock_h": 0.01}))
+    results = tmp_path / "results"
+    results.mkdir()
+    visible = report.load_result(run / "test_visible.json.gz")
+    visible["config"]["training"] = config  # as the shipped weights' evaluation records it
+    report.write_result(results / "sarl_dynamic_visible.json.gz", visible)
+    # Another seed's evaluation in the same folder: not these weights, never taken.
+    decoy = local_sweep["out"] / "runs" / "sarl" / "seed1" / "test_invisible.json.gz"
+    (results / "sarl_dynamic_invisible.json.gz").write_bytes(decoy.read_bytes())
+    return shipped, results
+
+
+def _adopting_sweep(tmp_path, seeds="[0, 1]", adopt='{0 = "shipped"}'):
+    return load_sweep(write(tmp_path, f'seeds = {seeds}\n[[runs]]\npolicy = "sarl"\n'
+                           f'adopt = {adopt}\n' + TINY + 'reuse = ["results"]\n',
+                           "adopt.toml"))
+
+
+def test_a_shipped_run_joins_the_sweep_as_its_seed_0(local_sweep, tmp_path, monkeypatch,
+                                                     capsys):
+    import shutil
+
+    from scr_mj.sweep import adopt
+
+    shipped, results = _fake_shipped(local_sweep, tmp_path)
+    monkeypatch.setattr(adopt, "pretrained_path", lambda name: shipped.parent / name /
+                        "policy.pt")
+    sweep = _adopting_sweep(tmp_path)
+    assert [(r.run_id, r.adopt) for r in sweep.runs] == [("sarl/seed0", "shipped"),
+                                                         ("sarl/seed1", None)]
+    out = tmp_path / "out"
+    shutil.copytree(local_sweep["out"] / "runs" / "sarl" / "seed1", out / "runs/sarl/seed1")
+    assert run_sweep(sweep, out, cpus=1, dry_run=True) == 0
+    assert f"sarl/seed0: new (adopts {shipped})" in capsys.readouterr().out
+    assert run_sweep(sweep, out, cpus=1) == 0
+    assert "sarl/seed0: adopted from" in capsys.readouterr().out
+    folder = out / "runs" / "sarl" / "seed0"
+    status = folders.read_status(folder)
+    assert status["state"] == "done" and status["adopted"]["from"] == str(shipped)
+    assert status["adopted"]["results"] == {"visible": str(results /
+                                                          "sarl_dynamic_visible.json.gz")}
+    assert (folder / "policy.pt").read_bytes() == (shipped / "policy.pt").read_bytes()
+    # The visible evaluation is the shipped one; the invisible one the sweep made.
+    assert (folder / "test_visible.json.gz").read_bytes() == (
+        results / "sarl_dynamic_visible.json.gz").read_bytes()
+    invisible = report.load_result(folder / "test_invisible.json.gz")
+    assert invisible["config"]["weights_content_sha256"] == status["weights_content_sha256"]
+    assert invisible["config"]["training"] == json.loads((shipped / "config.json").read_text())
+    assert status["eval_seconds"].keys() == {"invisible"}
+    # One row per setting with both seeds, though seed 0's config lacks a newer setting.
+    tables = (out / "tables.md").read_text()
+    assert "| sarl (dynamic, visible) | 2 |" in tables
+    assert "| sarl (dynamic, invisible) | 2 |" in tables
+    assert "1 finished runs" in tables and "1 adopted run(s)" in tables
+    # Done: nothing is adopted or evaluated again.
+    stamps = {p: p.stat().st_mtime_ns for p in folder.iterdir()}
+    assert run_sweep(sweep, out, cpus=1) == 0
+    assert {p: p.stat().st_mtime_ns for p in folder.iterdir() if p.name != "status.json"} == {
+        p: t for p, t in stamps.items() if p.name != "status.json"}
+    # An adoption cut short (killed before the weights and status were copied) is done
+    # again, never trained.
+    (folder / "status.json").unlink()
+    (folder / "policy.pt").unlink()
+    assert [p.state for p in plan(sweep, out)] == ["started", "done"]
+    assert run_sweep(sweep, out, cpus=1) == 0
+    assert folders.read_status(folder)["state"] == "done"
+    assert "demonstrations" not in (folder / "sweep.log").read_text()
+    assert (folder / "policy.pt").read_bytes() == (shipped / "policy.pt").read_bytes()
+
+
+def test_an_adopted_run_trained_otherwise_is_refused(local_sweep, tmp_path, monkeypatch):
+    from scr_mj.sweep import adopt
+
+    shipped, _ = _fake_shipped(local_sweep, tmp_path, rl_lr=0.5)
+    monkeypatch.setattr(adopt, "pretrained_path", lambda name: shipped.parent / name /
+                        "policy.pt")
+    out = tmp_path / "out"
+    with pytest.raises(folders.RunFolderError, match=r"sarl/seed0 adopts .*shipped/sarl, whose "
+                       r"config.json disagrees .*rl_lr: 0.5 here, 0.001 in the sweep"):
+        run_sweep(_adopting_sweep(tmp_path), out, cpus=1)
+    assert not out.exists()  # before anything ran
+    (shipped / "config.json").write_text(json.dumps(
+        {**json.loads((shipped / "config.json").read_text()), "rl_lr": 0.001}))
+    (shipped / "status.json").write_text(json.dumps({"final": False, "rl_episodes_done": 3}))
+    with pytest.raises(folders.RunFolderError, match="weights are not final"):
+        plan(_adopting_sweep(tmp_path), out)
+    for adopt_text, needle in (('{2 = "shipped"}', "seed '2', which is not one of the run's "
+                                "seeds [0, 1]"),
+                               ('{0 = "nowhere"}', "seed 0's folder 'nowhere' does not exist")):
+        with pytest.raises(SweepFileError, match=re.escape("adopt.toml, line 4: adopt")
+                           + ".*" + re.escape(needle)):
+            _adopting_sweep(tmp_path, adopt=adopt_text)
+
+
+# -- carrying runs to another machine -------------------------------------------------------------
+def test_a_run_carried_to_another_machine_goes_on_from_its_checkpoint(local_sweep, tmp_path):
+    """A run killed in training is exported (checkpoint and logs, no replay memory, no file
+    over the limit) beside a finished one, restored into a fresh sweep folder, and goes on
+    from its checkpoint there: its imitation and RL episodes so far are not redone."""
+    import shutil
+
+    from scr_mj import run_folder
+    from scr_mj.sweep import carry
+
+    sweep_file = write(tmp_path, 'seeds = [0, 3]\n[[runs]]\npolicy = "sarl"\n' + TINY,
+                       "carry.toml")
+    sweep = load_sweep(sweep_file)
+    here, there = tmp_path / "here", tmp_path / "there"
+    shutil.copytree(local_sweep["out"] / "runs/sarl/seed0", here / "runs/sarl/seed0")
+    command = [sys.executable, "-c", "import sys; from scr_mj.sweep import load_sweep, "
+               f"run_sweep; sys.exit(run_sweep(load_sweep({str(sweep_file)!r}), "
+               f"{str(here)!r}, cpus=1, quiet=True))"]
+    driver = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    folder = here / "runs/sarl/seed3"
+    deadline = time.time() + 600
+    while time.time() < deadline and driver.poll() is None:
+        if folders.progress(folder).startswith("RL episode"):
+            break
+        time.sleep(0.1)
+    assert driver.poll() is None, "the sweep ended before it could be killed"
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait()
+    assert [p.state for p in plan(sweep, here)] == ["done", "started"]
+
+    dest = tmp_path / "carried"
+    manifest = carry.export_runs(sweep, here, dest, limit=300_000)
+    assert set(manifest["runs"]) == {"sarl/seed0", "sarl/seed3"}
+    names = {p.relative_to(dest).as_posix(): p.stat().st_size for p in dest.rglob("*")
+             if p.is_file()}
+    assert max(names.values()) <= 300_000
+    assert not [n for n in names if n.endswith(("checkpoint.pt", ".npz")) or "validated" in n]
+    assert "sarl/seed3/checkpoint.pt.part001" in names  # cut into pieces
+    assert "sarl/seed0/policy.pt.part001" in names and "sarl/seed0/test_visible.json.gz" in names
+    carried_rows = run_folder.read_log(folder / "log.csv")
+
+    assert carry.restore_runs(dest, there) == {"sarl/seed0": "restored",
+                                               "sarl/seed3": "restored"}
+    assert [p.state for p in plan(sweep, there)] == ["done", "started"]
+    assert carry.restore_runs(dest, there)["sarl/seed3"] == "kept"
+    assert run_sweep(sweep, there, cpus=1, quiet=True) == 0
+    moved = there / "runs/sarl/seed3"
+    text = (moved / "sweep.log").read_text()
+    assert "resumed at stage" in text and "continuing with an empty replay memory" in text
+    assert "demonstrations" not in text  # the imitation is not redone
+    episode = int(re.search(r"resumed at stage rl, imitation epoch 1, RL episode (\d+)",
+                            text).group(1))
+    rows = run_folder.read_log(moved / "log.csv")
+    resumed = [(r["stage"], int(r["index"])) for r in rows]
+    assert resumed == [("il", 0), *(("rl", i) for i in range(8))]  # each once, in order
+    assert rows[:1 + episode] == carried_rows[:1 + episode]  # kept, not trained again
+    assert float(rows[1 + episode]["elapsed_s"]) >= float(rows[episode]["elapsed_s"])
+    status = folders.read_status(moved)
+    assert status["state"] == "done" and status["attempts"] == 2
+    # The finished run was not run again, and its compressed weights are the same weights.
+    assert not (there / "runs/sarl/seed0/sweep.log").exists()
+    assert folders.read_status(there / "runs/sarl/seed0")["weights_content_sha256"] == (
+        folders.weights_content_hash(here / "runs/sarl/seed0/policy.pt"))
+    # A damaged piece is named, and nothing of its run is written.
+    piece = dest / "sarl/seed3/checkpoint.pt.part000"
+    piece.write_bytes(b"x" + piece.read_bytes()[1:])
+    with pytest.raises(ValueError, match=r"sarl/seed3/checkpoint.pt: not the file exported"):
+        carry.restore_runs(dest, tmp_path / "elsewhere")
+    assert not (tmp_path / "elsewhere/runs/sarl/seed3").exists()
