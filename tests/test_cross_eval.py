@@ -10,7 +10,8 @@ from scr_mj import cli
 from scr_mj.evaluation import cross_eval
 from scr_mj.evaluation.cross_eval import CrossEvalConfig, cell_path
 
-BASE = ["cross-eval", "--policies", "orca,linear", "--reactions", "yield,hurry", "--episodes",
+BASE = ["cross-eval", "--policies", "orca,linear", "--human-models", "orca", "--reactions",
+        "yield,hurry", "--episodes",
         "3", "--dynamics", "kinematic", "--workers", "1", "--batch", "3", "--quiet"]
 
 
@@ -96,7 +97,7 @@ def test_bad_numbers_are_argparse_errors(option, value, tmp_path, capsys):
 def test_the_human_models_are_those_the_tasks_accept():
     import scr_mj.tasks
 
-    assert cross_eval.human_models() == tuple(getattr(scr_mj.tasks, "HUMAN_MODELS", ("orca",)))
+    assert cross_eval.human_models() == tuple(scr_mj.tasks.HUMAN_MODELS)
     assert "orca" in cross_eval.human_models()
     assert CrossEvalConfig(policies=("orca",)).human_models == cross_eval.human_models()
 
@@ -154,3 +155,20 @@ def test_the_docs_table_is_the_committed_one():
         for reactions in models.values():
             for cell in reactions.values():
                 assert (root / "results" / "cross_eval" / cell["file"]).is_file()
+
+
+def test_a_force_model_column_group_plays_force_model_humans(tmp_path, capsys):
+    out_dir = tmp_path / "ce"
+    args = ["cross-eval", "--policies", "linear", "--human-models", "orca,sfm", "--reactions",
+            "avoid", "--episodes", "2", "--dynamics", "kinematic", "--workers", "1", "--quiet",
+            "--out-dir", str(out_dir)]
+    assert cli.main(args) == 0
+    assert "(2 cells evaluated, 0 reused)" in capsys.readouterr().out
+    data = json.loads((out_dir / "cross_eval.json").read_text())
+    orca, sfm = (data["cells"]["linear"][m]["avoid"] for m in ("orca", "sfm"))
+    for cell, model in ((orca, "orca"), (sfm, "sfm")):
+        with gzip.open(out_dir / cell["file"]) as f:
+            assert json.load(f)["config"]["task_config"]["human_model"] == model
+    header = next(line for line in (out_dir / "cross_eval.md").read_text().splitlines()
+                  if line.startswith("| policy"))
+    assert header == "| policy | orca: avoid | sfm: avoid |"

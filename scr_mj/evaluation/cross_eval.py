@@ -39,9 +39,8 @@ TABLE_NAME = "cross_eval"
 
 
 def human_models() -> tuple[str, ...]:
-    """The human models the tasks accept: `scr_mj.tasks.HUMAN_MODELS` where the tasks have
-    more than ORCA, else ``("orca",)``."""
-    return tuple(getattr(_tasks, "HUMAN_MODELS", ("orca",)))
+    """The human models the tasks accept (`scr_mj.tasks.HUMAN_MODELS`)."""
+    return tuple(_tasks.HUMAN_MODELS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,11 +84,9 @@ class CrossEvalConfig:
                 _tasks.task_config(TASK, **self.task_kwargs(model, reaction))
 
     def task_kwargs(self, model: str, reaction: str) -> dict:
-        """The task arguments of a cell (``human_model`` only where the tasks have models)."""
-        kwargs = {"phase": "test", "dynamics": self.dynamics, "human_reaction": reaction}
-        if hasattr(_tasks, "HUMAN_MODELS"):
-            kwargs["human_model"] = model
-        return kwargs
+        """The task arguments of a cell."""
+        return {"phase": "test", "dynamics": self.dynamics, "human_reaction": reaction,
+                "human_model": model}
 
 
 def _names(kind: str, values, known) -> tuple[str, ...]:
