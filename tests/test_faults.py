@@ -524,6 +524,24 @@ def test_training_killed_at_seeded_moments_resumes_bit_identical(tmp_path):
     _same_run(full, out)
 
 
+def test_a_run_carried_without_its_memory_in_imitation_draws_the_demonstrations_again(
+        tmp_path, capsys):
+    """A checkpoint carried to another machine without the replay memory (as `scr-mj sweep
+    --export-checkpoints` carries it) in the middle of imitation: the demonstrations are drawn
+    again and the run ends bit-identical to an uninterrupted one, instead of skipping the
+    rest of imitation for want of data."""
+    config = TrainConfig(policy="sarl", seed=4, **TINY)
+    full = tmp_path / "full"
+    train(config, full, progress=False)
+    out = tmp_path / "carried"
+    assert _run_until_killed(config, out, ("write", 4))  # after the second imitation epoch
+    for memory in out.glob("memory_*.npz"):
+        memory.unlink()
+    train(config, out, resume=True, progress=False)
+    assert "drawing the demonstrations again" in capsys.readouterr().out
+    _same_run(full, out)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_training_killed_by_sigkill_at_random_moments_resumes_bit_identical(seed, tmp_path):

@@ -231,9 +231,14 @@ class TrainingRun:
             if len(self.memory) != data["memory_size"]:
                 raise ValueError(f"{memory_path}: holds {len(self.memory)} transitions, the "
                                  f"checkpoint expects {data['memory_size']}")
+        elif data["memory_size"] and data["stage"] == "il":
+            # A checkpoint carried without its memory (e.g. committed to the repository) in
+            # the middle of imitation: the memory then holds just the demonstrations, which
+            # `_imitation` draws again (the same episodes, so the same memory).
+            print(f"note: {memory_path} missing; drawing the demonstrations again")
         elif data["memory_size"]:
-            # A checkpoint carried without its memory (e.g. committed to the repository):
-            # training goes on with an empty memory that refills from the next episodes.
+            # The same in RL: training goes on with an empty memory that refills from the
+            # next episodes.
             print(f"note: {memory_path} missing; continuing with an empty replay memory")
         self.stage, self.il_epoch, self.episode = data["stage"], data["il_epoch"], data["episode"]
         self.elapsed_before = data.get("elapsed_s", 0.0)
@@ -320,8 +325,8 @@ class TrainingRun:
 
     def _imitation(self) -> None:
         c = self.config
-        if self.il_epoch == 0 and len(self.memory) == 0 and c.il_episodes:
-            self._demonstrations()
+        if self.il_epoch < c.il_epochs and len(self.memory) == 0 and c.il_episodes:
+            self._demonstrations()  # (again, for a run resumed without its memory file)
         if self.il_epoch < c.il_epochs and len(self.memory) and (
                 self.il_epoch == 0 or self.learner.optimizer is None):
             # One optimiser for the whole imitation: a run resumed midway goes on with the
