@@ -6,10 +6,10 @@ mask (B, H) of the humans that exist to values (B,).
 
 `ValueNet.infer_blocks` evaluates many such inputs (the candidates of many scenes) at once and
 gives each block, bit for bit, what `ValueNet.infer` gives it alone: a batched value policy then
-decides exactly as the single one (docs/batch-evaluation.md). Matrix products with more than
-one output column compute each row the same way whatever the other rows (checked by the tests
-at the sizes of a decision); matrix-vector products (layers with one output) do not, so those
-run block by block on a fresh copy of the block, as `infer` runs them.
+decides exactly as the single one (docs/batch.md, "Evaluation on the batch"). Matrix products
+with more than one output column compute each row the same way whatever the other rows (checked
+by the tests at the sizes of a decision); matrix-vector products (layers with one output) do
+not, so those run block by block on a fresh copy of the block, as `infer` runs them.
 """
 
 from __future__ import annotations

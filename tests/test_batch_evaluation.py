@@ -237,6 +237,42 @@ def test_a_policy_with_episode_state_is_evaluated_one_env_at_a_time():
         run_batched("circle_crossing", Counting(), range(3), batch=3, human_time_cap=10.0)
 
 
+# -- the command: scr-mj evaluate --batch N ---------------------------------------------------
+def test_evaluate_command_with_batch_writes_the_same_result(tmp_path, capsys):
+    """``scr-mj evaluate --batch N`` plays the scenes on the batched simulator (its banner
+    says so) and writes the result that the command without it writes, record for record."""
+    from scr_mj import cli
+    from scr_mj.evaluation import report
+
+    common = ["evaluate", "--policy", "sarl", "--episodes", "5", "--first-case", "3",
+              "--dynamics", "kinematic", "--workers", "1", "--quiet"]
+    results, banners = {}, {}
+    for mode, extra in (("single", []), ("batch", ["--batch", "4"])):
+        out = tmp_path / f"{mode}.json"
+        assert cli.main([*common, *extra, "--out", str(out)]) == 0
+        banners[mode] = capsys.readouterr().out.splitlines()[0]
+        results[mode] = report.load_result(out)
+    assert banners["single"] == ("evaluating sarl on circle_crossing, test cases 3..7, kinematic "
+                                 "physics: one env per process, 1 worker process")
+    assert banners["batch"] == ("evaluating sarl on circle_crossing, test cases 3..7, kinematic "
+                                "physics: batched, 4 scenes at once per process, 1 worker "
+                                "process")
+    assert results["batch"]["per_episode"] == results["single"]["per_episode"]
+    assert len(results["batch"]["per_episode"]) == 5
+    assert results["batch"] == results["single"]
+
+
+def test_evaluate_command_says_when_a_policy_cannot_be_batched():
+    from scr_mj.cli.evaluate import mode_text
+    from scr_mj.evaluation.batched import batchable
+
+    assert mode_text(Counting(), 8, 2, batchable) == (
+        f"one env per process, 2 worker processes (--batch 8 not used: {Counting.name} keeps "
+        "episode state)")
+    assert mode_text(make_policy("orca"), 8, 2, batchable) == (
+        "batched, 8 scenes at once per process, 2 worker processes")
+
+
 # -- the networks: each block as infer computes it alone --------------------------------------
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("kind, features", [("sarl", 13), ("sarl", 61), ("cadrl", 13),

@@ -196,3 +196,12 @@ def attribute_docs(cls) -> dict[str, str]:
         elif name is not None and line.strip():
             docs[name] += " " + line.strip()
     return docs
+
+
+def batch_option(p) -> None:
+    """``--batch N``: N scenes at once per worker process on the batched simulator."""
+    p.add_argument("--batch", type=positive_int, metavar="N",
+                   help="play N scenes at once in each worker process on the batched "
+                        "simulator (scr_mj.batch), the policy acting on all of them in one "
+                        "call; the records do not depend on it. A policy that keeps episode "
+                        "state plays one env at a time (default: one env per process)")

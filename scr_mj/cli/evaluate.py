@@ -29,6 +29,7 @@ def add_parser(subparsers) -> None:
                             help="humans do not see the robot (the default for ib)")
     p.add_argument("--workers", type=cli_args.positive_int, default=2,
                    help="worker processes (the results do not depend on it)")
+    cli_args.batch_option(p)
     p.add_argument("--out", required=True, metavar="FILE",
                    help="result JSON (written atomically)")
     p.add_argument("--markdown", metavar="FILE", help="also write the tables as Markdown")
@@ -41,6 +42,18 @@ def add_parser(subparsers) -> None:
                    help="value policies on tasks with static obstacles: hide them "
                    "from the network (by default it sees each as a standing human)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def mode_text(policy, batch: int | None, workers: int, batchable) -> str:
+    """How the episodes are played, for the run's banner: `batch` scenes at once (if given
+    and `batchable(policy)`) or one env, in up to `workers` processes."""
+    processes = f"{workers} worker process{'es' if workers > 1 else ''}"
+    if batch is None:
+        return f"one env per process, {processes}"
+    if not batchable(policy):
+        return (f"one env per process, {processes} (--batch {batch} not used: "
+                f"{policy.name} keeps episode state)")
+    return f"batched, {batch} scenes at once per process, {processes}"
 
 
 def policy_from_args(args, make_policy):
@@ -63,7 +76,7 @@ def policy_from_args(args, make_policy):
 def run(args) -> int:
     """Evaluates a policy on a task's cases and writes the paper's metrics (JSON, Markdown)."""
     # torch and the simulator: only when the command runs
-    from scr_mj.evaluation import report, run_episodes
+    from scr_mj.evaluation import batched, report, run_episodes
     from scr_mj.policies import make_policy
     from scr_mj.policies.value import ROBOT_INVISIBLE_POLICIES
     from scr_mj.tasks import ALL_TASKS
@@ -88,9 +101,12 @@ def run(args) -> int:
         print(f"{args.policy}: trained with the robot invisible, so tested that way "
               f"(--visible to change)")
     cases = range(args.first_case, args.first_case + args.episodes)
+    print(f"evaluating {policy.name} on {args.task}, {args.phase} cases {cases.start}.."
+          f"{cases.stop - 1}, {args.dynamics} physics: "
+          f"{mode_text(policy, args.batch, args.workers, batched.batchable)}")
     records = run_episodes(args.task, policy, cases, task_kwargs=kwargs,
                            workers=args.workers, human_time=not args.no_human_time,
-                           progress=not args.quiet)
+                           progress=not args.quiet, batch=args.batch)
     config = {
         "task": args.task, "task_kwargs": kwargs, "cases": [cases.start, cases.stop],
         "policy": policy.config(), **report.weights_provenance(policy.weights_path),

@@ -15,6 +15,7 @@ def add_parser(subparsers) -> None:
                    default=scenes.CASE_COUNTS["test"], help="test cases per policy")
     p.add_argument("--workers", type=cli_args.positive_int, default=2,
                    help="worker processes (the results do not depend on it)")
+    cli_args.batch_option(p)
     cli_args.dynamics_option(p)
     p.add_argument("--sweep", action="append", metavar="DIR",
                    help="also the tables over seeds of the finished runs in these scr-mj "
@@ -29,7 +30,7 @@ def run(args) -> int:
     from scr_mj.evaluation.paper_tables import paper_tables
 
     path = paper_tables(args.out_dir, episodes=args.episodes, workers=args.workers,
-                        dynamics=args.dynamics, progress=not args.quiet)
+                        dynamics=args.dynamics, progress=not args.quiet, batch=args.batch)
     print(path.read_text())
     print(f"wrote {path}")
     if args.sweep:

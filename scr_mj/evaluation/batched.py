@@ -14,7 +14,7 @@ does after the last step happens in a single env: the human-time continuation af
 (the humans walk on until they reach their goals) and the humans' arrival times of that last
 step. Only an episode in which some human had not arrived before its last step needs it; it is
 replayed there from its recorded actions (checked to end in the same observation) and
-finished as the single runner finishes it. See docs/batch-evaluation.md.
+finished as the single runner finishes it. See docs/batch.md, "Evaluation on the batch".
 """
 
 from __future__ import annotations

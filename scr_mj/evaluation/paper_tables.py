@@ -46,8 +46,12 @@ def _runs():
 
 
 def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
-                 dynamics: str = "dynamic", progress: bool = True) -> Path:
-    """Evaluates what is shipped and writes ``paper_tables.md``; returns its path."""
+                 dynamics: str = "dynamic", progress: bool = True,
+                 batch: int | None = None) -> Path:
+    """Evaluates what is shipped and writes ``paper_tables.md``; returns its path.
+
+    `batch`: scenes played at once per worker process (``run_episodes(..., batch=)``; the
+    results do not depend on it); None: one env per process."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     done, missing = {}, []
@@ -63,7 +67,8 @@ def paper_tables(out_dir="results", episodes: int = 500, workers: int = 2,
         earlier = next((p for p in (path, path.with_suffix("")) if p.is_file()), None)
         result = None if earlier is None else current_result(earlier, weights, episodes)
         if result is None:
-            result = evaluate_test(name, None, setting, episodes, workers, dynamics, progress)
+            result = evaluate_test(name, None, setting, episodes, workers, dynamics, progress,
+                                   batch=batch)
             report.write_result(path, result)
         done[name, setting] = result
     text = _markdown(done, missing, episodes, dynamics)
@@ -102,16 +107,19 @@ def current_result(path, weights, episodes: int) -> dict | None:
 
 
 def evaluate_test(name: str, weights, setting: str, episodes: int = 500, workers: int = 2,
-                  dynamics: str = "dynamic", progress: bool = False) -> dict:
+                  dynamics: str = "dynamic", progress: bool = False,
+                  batch: int | None = None) -> dict:
     """The result (`report.build_result`) of policy `name` with `weights` (None: a scripted
     policy, or the shipped weights) on the first `episodes` test scenes of
-    ``circle_crossing``, with the robot visible or invisible (`setting`), with human time."""
+    ``circle_crossing``, with the robot visible or invisible (`setting`), with human time,
+    `batch` scenes at once per process (None: one env per process; the same result)."""
     policy = make_policy(name) if weights is None else make_policy(name, weights=str(weights))
     if weights is None and needs_weights(name):
         weights = pretrained_path(name)
     task_kwargs = {"phase": "test", "dynamics": dynamics, "robot_visible": SETTINGS[setting]}
     records = run_episodes("circle_crossing", policy, range(episodes),
-                           task_kwargs=task_kwargs, workers=workers, progress=progress)
+                           task_kwargs=task_kwargs, workers=workers, progress=progress,
+                           batch=batch)
     config = {"task": "circle_crossing", "task_kwargs": task_kwargs,
               "cases": [0, episodes], "policy": policy.config(),
               **report.weights_provenance(weights), "human_time": True}
