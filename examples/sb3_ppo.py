@@ -4,8 +4,9 @@ Train for a fixed budget of control steps (all scenes summed) on N scenes steppe
 
     python examples/sb3_ppo.py --timesteps 1000000 --num-envs 64 --out runs/ppo
 
-This writes ``runs/ppo/model.zip`` (the PPO model) and ``runs/ppo/training.json`` (the
-settings, the wall-clock time and the last episodes' outcomes). Then evaluate the model on the
+This writes ``runs/ppo/model.zip`` (the PPO model), ``runs/ppo/training.json`` (the
+settings, the wall-clock time and the last episodes' outcomes) and ``runs/ppo/curve.csv`` (one
+row per PPO iteration, rewritten after each: the training curve). Then evaluate the model on the
 500 test scenes, as any policy, through `PPOPolicy` (run from the repository root, so that
 ``examples`` is importable)::
 
@@ -19,6 +20,8 @@ robot's velocity (m/s); the task clips its norm to v_pref.
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import platform
 import sys
@@ -77,26 +80,87 @@ class EpisodeMonitor(BaseCallback):
                                  success=f"{recent.count('success') / len(recent):.2f}")
         return True
 
+    def _on_rollout_end(self) -> None:
+        recent = self.outcomes[-RECENT:]
+        self.logger.record("rollout/episodes", len(self.outcomes))
+        for event in ("success", "collision"):
+            self.logger.record(f"rollout/{event}_rate",
+                               recent.count(event) / len(recent) if recent else float("nan"))
+
     def _on_training_end(self) -> None:
         self.bar.close()
 
 
+#: The training curve's columns (``curve.csv``): Stable-Baselines3's logged keys. A row's
+#: ``rollout/`` values are its iteration's; its ``train/`` values are the update before it
+#: (Stable-Baselines3 logs an update's losses with the next iteration's rollout).
+CURVE_COLUMNS = ("time/total_timesteps", "time/time_elapsed", "rollout/episodes",
+                 "rollout/success_rate", "rollout/collision_rate", "rollout/ep_rew_mean",
+                 "rollout/ep_len_mean", "train/loss", "train/value_loss",
+                 "train/policy_gradient_loss", "train/entropy_loss", "train/approx_kl",
+                 "train/explained_variance")
+
+
 class UpdateRecorder(KVWriter):
-    """Keeps every update's logged values (Stable-Baselines3 clears them after each dump).
+    """Keeps every update's logged values (Stable-Baselines3 clears them after each dump) and,
+    given a path, rewrites the training curve there (atomically) after each.
 
     Attributes:
         updates: one dict per logged iteration (``train/loss``, ``rollout/ep_rew_mean``...).
     """
 
-    def __init__(self):
+    def __init__(self, curve: Path | None = None):
         self.updates: list[dict] = []
+        self.curve = curve
 
     def write(self, key_values, key_excluded, step=0) -> None:
         self.updates.append({k: v for k, v in key_values.items()
                              if isinstance(v, (int, float, np.floating, np.integer))})
+        if self.curve is not None:
+            atomic.write_text(self.curve, curve_csv(self.updates))
 
     def close(self) -> None:
         pass
+
+
+def save_model(model: PPO, path: Path) -> None:
+    """Saves `model` to `path` atomically: to a temporary name first, then renamed, so that a
+    killed run leaves no half-written model."""
+    partial = path.with_name(f".{path.stem}.partial.zip")
+    model.save(partial)
+    atomic.write_bytes(path, partial.read_bytes())
+    partial.unlink()
+
+
+class Checkpointer(BaseCallback):
+    """Saves the model under training to `path` (atomically) every `every` control steps.
+
+    Attributes:
+        saved: the control steps at each save.
+    """
+
+    def __init__(self, path: Path, every: int):
+        super().__init__()
+        self.path, self.every = path, every
+        self.saved: list[int] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps // self.every > len(self.saved):
+            save_model(self.model, self.path)
+            self.saved.append(self.num_timesteps)
+        return True
+
+
+def curve_csv(updates: list[dict]) -> str:
+    """The training curve as CSV text: `CURVE_COLUMNS`, one row per logged iteration (empty
+    where an iteration did not log a value, e.g. the losses before the first update)."""
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(CURVE_COLUMNS)
+    for update in updates:
+        writer.writerow(["" if update.get(k) is None else f"{float(update[k]):.6g}"
+                         for k in CURVE_COLUMNS])
+    return text.getvalue()
 
 
 def make_model(env, seed: int = 0, n_steps: int | None = None, **ppo_kwargs) -> PPO:
@@ -117,43 +181,54 @@ def make_model(env, seed: int = 0, n_steps: int | None = None, **ppo_kwargs) -> 
 
 
 def train(timesteps: int, num_envs: int, out: Path, seed: int = 0,
-          dynamics: str = "dynamic", progress: bool = True, torch_threads: int = 1) -> dict:
+          dynamics: str = "dynamic", progress: bool = True, torch_threads: int = 1,
+          threads: int = 0, checkpoint_every: int = 0) -> dict:
     """Trains PPO for `timesteps` control steps on `num_envs` batched scenes and saves
-    ``out/model.zip`` and ``out/training.json``; returns the latter's content (settings,
-    wall-clock time, the episodes played, the last 500's outcome rates, the last 100's mean
-    return and length, the last update's losses).
+    ``out/model.zip``, ``out/training.json`` and ``out/curve.csv``; returns the content of
+    ``training.json`` (settings, wall-clock time, the episodes played, the last 500's outcome
+    rates, the last 100's mean return and length, the last update's losses).
+
+    `threads` are the batched simulator's (``mujoco.batch``) threads, 0: one per CPU. With
+    `checkpoint_every` > 0, the model under training is also saved to ``out/checkpoint.zip``
+    every that many control steps (a run stopped early keeps its last one).
 
     Raises:
         ValueError: on a budget or scene count < 1, or an output folder that cannot be made.
     """
     if timesteps < 1 or num_envs < 1:
         raise ValueError(f"--timesteps and --num-envs must be >= 1, got {timesteps}, {num_envs}")
+    if threads < 0 or checkpoint_every < 0:
+        raise ValueError(f"--threads and --checkpoint-every must be >= 0, got {threads}, "
+                         f"{checkpoint_every}")
     out.mkdir(parents=True, exist_ok=True)
     atomic.check_writable(out / "model.zip")
     torch.set_num_threads(torch_threads)
     # A scene whose physics fails ends its episode (event physics_error, counted in the
     # outcomes) instead of stopping the whole training.
-    env = make_sb3_vec_env(ENV_ID, num_envs, dynamics=dynamics, on_physics_error="reset")
+    env = make_sb3_vec_env(ENV_ID, num_envs, dynamics=dynamics, on_physics_error="reset",
+                           threads=threads)
     env.seed(seed)
     model = make_model(env, seed=seed)
-    recorder = UpdateRecorder()
+    recorder = UpdateRecorder(out / "curve.csv")
     model.set_logger(Logger(folder=None, output_formats=[recorder]))
     start = time.perf_counter()
     monitor = EpisodeMonitor(timesteps, progress)
-    model.learn(timesteps, callback=monitor)
-    model.logger.dump(model.num_timesteps)  # the last update's values (learn leaves them)
+    callbacks = [monitor]
+    if checkpoint_every:
+        callbacks.append(Checkpointer(out / "checkpoint.zip", checkpoint_every))
+    model.learn(timesteps, callback=callbacks)
+    # The last update's values (learn leaves them), as the curve's last row.
+    model.logger.record("time/total_timesteps", model.num_timesteps)
+    model.logger.dump(model.num_timesteps)
     seconds = time.perf_counter() - start
-    # Save to a temporary name, then rename: a killed run leaves no half-written model.
-    partial = out / ".model.partial.zip"
-    model.save(partial)
-    atomic.write_bytes(out / "model.zip", partial.read_bytes())
-    partial.unlink()
+    save_model(model, out / "model.zip")
     episodes = list(model.ep_info_buffer)
     trained = [u for u in recorder.updates if "train/loss" in u]
     recent = monitor.outcomes[-RECENT:]
     summary = {
         "env_id": ENV_ID, "task_kwargs": {"dynamics": dynamics}, "timesteps": timesteps,
         "num_envs": num_envs, "seed": seed, "torch_threads": torch_threads,
+        "threads": threads,
         "wall_clock_s": round(seconds, 1),
         "steps_per_s": round(model.num_timesteps / seconds, 1),
         "episodes": len(monitor.outcomes),
@@ -223,11 +298,17 @@ def main(argv=None) -> int:
     parser.add_argument("--dynamics", default="dynamic", choices=("dynamic", "kinematic"))
     parser.add_argument("--torch-threads", type=int, default=1,
                         help="torch intra-op threads (1 suits PPO's small networks)")
+    parser.add_argument("--threads", type=int, default=0,
+                        help="threads of the batched simulator's physics (0: one per CPU)")
+    parser.add_argument("--checkpoint-every", type=int, default=0, metavar="STEPS",
+                        help="also save the model to OUT/checkpoint.zip every STEPS control "
+                             "steps (0: never)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     summary = train(args.timesteps, args.num_envs, args.out, seed=args.seed,
                     dynamics=args.dynamics, progress=not args.quiet,
-                    torch_threads=args.torch_threads)
+                    torch_threads=args.torch_threads, threads=args.threads,
+                    checkpoint_every=args.checkpoint_every)
     print(json.dumps(summary, indent=2))
     print(f"wrote {args.out / 'model.zip'}; evaluate with: scr-mj evaluate --policy "
           f"examples.sb3_ppo:PPOPolicy --weights {args.out / 'model.zip'} --out "

@@ -1,5 +1,6 @@
 """Stable-Baselines3 on the Gymnasium envs: the VecEnv adapter, a short PPO run, the example."""
 
+import csv
 import json
 from pathlib import Path
 
@@ -69,7 +70,8 @@ def test_ppo_learns_on_the_batched_env(tmp_path, monkeypatch):
     monkeypatch.chdir(Path(__file__).resolve().parents[1])  # `examples` importable
     from examples import sb3_ppo
 
-    summary = sb3_ppo.train(4096, 8, tmp_path, dynamics="kinematic", progress=False)
+    summary = sb3_ppo.train(4096, 8, tmp_path, dynamics="kinematic", progress=False,
+                            threads=1, checkpoint_every=2048)
     assert summary["updates"] >= 1
     losses = summary["last_update"]
     for key in ("loss", "value_loss", "policy_gradient_loss", "entropy_loss", "approx_kl"):
@@ -79,7 +81,13 @@ def test_ppo_learns_on_the_batched_env(tmp_path, monkeypatch):
     training = json.loads((tmp_path / "training.json").read_text())
     assert training["timesteps"] == 4096 and training["num_envs"] == 8
     model = tmp_path / "model.zip"
-    assert model.is_file()
+    assert model.is_file() and (tmp_path / "checkpoint.zip").is_file()
+    # The training curve: a row per logged iteration, the last one the last update's losses.
+    with open(tmp_path / "curve.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == sb3_ppo.CURVE_COLUMNS
+    assert rows[0]["time/total_timesteps"] == "4096" and rows[0]["rollout/episodes"] != ""
+    assert float(rows[-1]["train/loss"]) == pytest.approx(losses["loss"], rel=1e-5)
 
     out = tmp_path / "test.json"
     code = cli.main(["evaluate", "--policy", "examples.sb3_ppo:PPOPolicy", "--weights",
