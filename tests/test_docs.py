@@ -46,10 +46,12 @@ def test_ci_runs_the_readme_install_and_test_commands():
 
 
 def test_result_rows_in_the_docs_are_those_of_the_results_files():
-    """Every results-table row a docs page copies is in the generated tables verbatim, so a
-    regenerated table cannot leave a stale copy in the docs."""
-    tables = "\n".join((ROOT / "results" / name).read_text()
-                       for name in ("paper_tables.md", "orca.md"))
+    """Every results-table row a docs page copies is in the generated tables verbatim (the
+    Markdown files under results/: ``scr-mj paper-tables``, ``scr-mj evaluate --markdown``),
+    so a regenerated table cannot leave a stale copy in the docs."""
+    generated = sorted((ROOT / "results").rglob("*.md"))
+    assert {"paper_tables.md", "orca.md"} <= {path.name for path in generated}
+    tables = "\n".join(path.read_text() for path in generated)
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
     copied = [(page.name, line) for page in pages
               for line in page.read_text().splitlines() if RESULT_ROW.match(line)]
