@@ -158,9 +158,17 @@ def curve_csv(updates: list[dict]) -> str:
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(CURVE_COLUMNS)
     for update in updates:
-        writer.writerow(["" if update.get(k) is None else f"{float(update[k]):.6g}"
-                         for k in CURVE_COLUMNS])
+        writer.writerow([_cell(update.get(k)) for k in CURVE_COLUMNS])
     return text.getvalue()
+
+
+def _cell(value) -> str:
+    """A curve value as text: counts in full, other numbers to 6 significant digits."""
+    if value is None:
+        return ""
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return f"{float(value):.6g}"
 
 
 def make_model(env, seed: int = 0, n_steps: int | None = None, **ppo_kwargs) -> PPO:
