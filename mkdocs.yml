@@ -66,11 +66,13 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Tasks and physics: tasks.md
+  - Human models: human-models.md
   - ORCA and its fidelity: orca.md
   - Policies and training: policies.md
   - SCR and the paper's tables: scr.md
   - Evaluation and metrics: evaluation.md
   - Batched simulation: batch.md
+  - Gymnasium and Stable-Baselines3: gym.md
   - Results over seeds: seeds.md
   - Videos: videos.md
   - Interactive simulator and study: interactive.md
@@ -81,6 +83,8 @@ nav:
       - Tasks: api/tasks.md
       - Policies: api/policies.md
       - Evaluation: api/evaluation.md
+      - Batched simulation: api/batch.md
+      - Gymnasium: api/gym.md
       - Training: api/training.md
       - Rendering: api/rendering.md
       - Interactive: api/interactive.md

@@ -370,11 +370,10 @@ class CrowdNavTask(base.Task):
     ):
         """Initialises the task; every argument is checked and a bad one raises ValueError.
 
+        The arguments from `scene_rule` to `max_obstacles` are the task's, the fields of
+        `TaskConfig` (documented there).
+
         Args:
-            scene_rule, human_num, max_humans, robot_visible, dynamics, reward,
-            reward_params, phase, case, time_limit, control_timestep, scene_params,
-            orca_precision, obstacles, max_obstacles: the task's arguments, the fields of
-                `TaskConfig` (documented there).
             random: seed or RandomState of the task (train-phase stream).
             config: a `TaskConfig` to use instead of the separate arguments (which must then
                 be left at their defaults).
