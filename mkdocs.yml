@@ -67,7 +67,7 @@ nav:
   - Getting started: getting-started.md
   - Tasks and physics: tasks.md
   - ORCA and its fidelity: orca.md
-  - Social Force humans: human-models.md
+  - Human models and reactions: human-models.md
   - Policies and training: policies.md
   - SCR and the paper's tables: scr.md
   - Evaluation and metrics: evaluation.md
@@ -83,6 +83,8 @@ nav:
       - Tasks: api/tasks.md
       - Policies: api/policies.md
       - Evaluation: api/evaluation.md
+      - Batched simulation: api/batch.md
+      - Gymnasium: api/gym.md
       - Training: api/training.md
       - Rendering: api/rendering.md
       - Interactive: api/interactive.md
