@@ -499,20 +499,41 @@ class ForceCrowd:
             self.params._vector if self.headed else np.zeros(6), b, h, sc.discs.shape[1],
             sc.segs.shape[1], sc.has_robot, sc.use_groups, self.headed, self._h,
             self.body_mass, self.yaw_inertia)
-        _push(*self._bound)  # compiles for these types, if needed
-        key = tuple(numba.typeof(x) for x in self._bound)
         # The compiled function for these argument types, called without numba's dispatch
-        # (which costs more than the kernel itself for a scene of a few humans).
+        # (which costs more than the kernel itself for a scene of a few humans). The single
+        # task binds again at every reset: the entry point is looked up by a cheap signature
+        # of the arguments (what numba's array types are made of) rather than by typing them.
+        signature = tuple(_array_signature(x) for x in self._bound)
+        entry = _PUSH_ENTRIES.get(signature)
+        if entry is None:
+            _push(*self._bound)  # compiles for these types, if needed
+            key = tuple(numba.typeof(x) for x in self._bound)
+            entry = _PUSH_ENTRIES[signature] = _push.overloads[key].entry_point
+        else:
+            entry(*self._bound)  # the controls of the bound state, as the first call sets them
         #: Sets the humans' force (and torque) controls of every bound scene from its
         #: current state: mass times the model's acceleration (plus the speed cap's
         #: braking), inertia times the headed model's angular acceleration; zero for humans
         #: not in the scene. Call it (no arguments) before every physics step.
-        self.push = functools.partial(_push.overloads[key].entry_point, *self._bound)
+        self.push = functools.partial(entry, *self._bound)
 
     @property
     def controls(self) -> np.ndarray:
         """(B, H, 2) the forces (N) of the last `push` (headed: (B, H, 3), torque last)."""
         return self._controls
+
+
+#: `_push`'s compiled entry points by `_array_signature` of their arguments.
+_PUSH_ENTRIES: dict = {}
+
+
+def _array_signature(x):
+    """What numba's type of `x` depends on: an array's dtype, dimensions, layout, writability
+    and alignment; another value's Python type."""
+    if isinstance(x, np.ndarray):
+        f = x.flags
+        return (x.dtype, x.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    return type(x)
 
 
 def _pack(arrays):
