@@ -412,6 +412,39 @@ def test_a_dead_worker_raises_in_run_episodes(tmp_path, monkeypatch):
         sys.path.remove(str(tmp_path))
 
 
+BATCH_KILLER = '''
+import os, signal
+from scr_mj.policies.scripted import LinearRobot
+
+class BatchKiller(LinearRobot):
+    """Goes straight for the goal, but a worker process dies at its third batched action."""
+
+    calls = 0
+
+    def act_batch(self, observations, env, scenes=None):
+        BatchKiller.calls += 1
+        if BatchKiller.calls == 3 and os.getpid() != int(os.environ["PARENT_PID"]):
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().act_batch(observations, env, scenes)
+'''
+
+
+def test_a_dead_worker_of_the_batched_evaluation_raises_instead_of_waiting(
+        tmp_path, monkeypatch):
+    """A multiprocessing.Pool would replace the dead worker and wait for its part for ever."""
+    sys.path.insert(0, str(tmp_path))
+    (tmp_path / "batch_killer.py").write_text(textwrap.dedent(BATCH_KILLER))
+    monkeypatch.setenv("PARENT_PID", str(os.getpid()))
+    try:
+        policy = make_policy("batch_killer:BatchKiller")
+        with pytest.raises(WorkerDied, match=r"a worker process died while playing its part "
+                                             r"of the batched evaluation \(cases \d"):
+            run_episodes("circle_crossing", policy, range(4), workers=2, batch=2,
+                         human_time=False)
+    finally:
+        sys.path.remove(str(tmp_path))
+
+
 def _children(pid: int) -> list[int]:
     path = Path(f"/proc/{pid}/task/{pid}/children")
     return [int(p) for p in path.read_text().split()] if path.exists() else []

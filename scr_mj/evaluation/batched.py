@@ -24,6 +24,8 @@ import multiprocessing
 import os
 import queue
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import torch
@@ -31,6 +33,7 @@ from tqdm import tqdm
 
 from scr_mj import validation
 from scr_mj.batch import EVENTS, Batch
+from scr_mj.evaluation.errors import WorkerDied
 from scr_mj.evaluation.records import EpisodeRecord, EpisodeRecorder
 from scr_mj.policies import Policy
 from scr_mj.policies.base import BatchEnv, act_scenes
@@ -168,17 +171,28 @@ def _run_parts(task_name, policy, cases, workers, settings, on_episode) -> list[
     parts = [cases[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
     context = multiprocessing.get_context("fork")
     ticks = context.Queue()
-    with context.Pool(workers, _init_worker, (task_name, policy, settings, ticks)) as pool:
-        result = pool.map_async(_play_part, parts)
+    # An executor, not a multiprocessing.Pool: a Pool replaces a worker that dies (killed,
+    # out of memory) and waits for ever for its part; the executor breaks and says so.
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                             initargs=(task_name, policy, settings, ticks)) as pool:
+        futures = [pool.submit(_play_part, part) for part in parts]
         done = 0
-        while done < len(cases) and not result.ready():
+        while done < len(cases) and not all(f.done() for f in futures):
             try:
                 ticks.get(timeout=0.2)
             except queue.Empty:
                 continue
             done += 1
             on_episode()
-        records = [record for part in result.get() for record in part]
+        try:
+            records = [record for future in futures for record in future.result()]
+        except BrokenProcessPool:
+            shown = "; ".join(f"cases {part[0]}..{part[-1]}" for part, future
+                              in zip(parts, futures, strict=True) if part
+                              and future.exception() is not None)
+            raise WorkerDied(f"evaluation stopped: a worker process died while playing its "
+                             f"part of the batched evaluation ({shown}); no records are "
+                             f"returned") from None
     for _ in range(len(cases) - done):
         on_episode()
     return records

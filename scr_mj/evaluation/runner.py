@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from scr_mj import scenes
 from scr_mj.evaluation import batched
+from scr_mj.evaluation.errors import WorkerDied
 from scr_mj.evaluation.records import EpisodeRecord, EpisodeRecorder
 from scr_mj.policies import Policy
 from scr_mj.tasks import load
@@ -71,17 +72,14 @@ def run_episode(env, policy: Policy, case: int | None = None, human_time: bool =
 _WORKER: dict = {}
 
 
-class WorkerDied(ValueError):
-    """A worker process of `run_episodes` died (killed, out of memory, crashed) while playing
-    a case; the message names the case(s) and how the process ended. (A ValueError, as the
-    command line reports those in one line and exits non-zero.)"""
-
-
-def _init_worker(task_name, task_kwargs, policy, human_time, human_time_cap, slots):
+def _init_worker(task_name, task_kwargs, policy, human_time, human_time_cap, slots, claim):
     torch.set_num_threads(1)  # learned policies: the processes are the parallelism
     # A slot of the shared table (pid, case being played) that this worker fills in, so that
-    # the parent can name the case a dead worker was playing.
-    with slots.get_lock():
+    # the parent can name the case a dead worker was playing. The table has no lock of its
+    # own: each slot has one writer, and a worker killed while holding a lock would leave
+    # the parent waiting on it for ever when it reads the table; `claim` guards only the
+    # choice of a slot, which the parent never takes.
+    with claim:
         slot = next(i for i in range(0, len(slots), 2) if slots[i] == 0)
         slots[slot], slots[slot + 1] = os.getpid(), -1
     _WORKER.update(env=load(task_name, task_kwargs=task_kwargs), policy=policy,
@@ -130,11 +128,13 @@ def _run_pool(task_name, task_kwargs, policy, cases, workers, human_time, human_
     """`run_episodes` over `workers` processes: each case is one task, at most two per
     worker are queued, and the records come back in case order."""
     context = multiprocessing.get_context("fork")
-    slots = context.Array("q", 2 * workers)  # per worker: pid, case being played (-1: none)
+    # Per worker: pid, case being played (-1: none).
+    slots = context.RawArray("q", 2 * workers)
+    claim = context.Lock()
     results: dict[int, EpisodeRecord] = {}
     pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
                                initargs=(task_name, task_kwargs, policy, human_time,
-                                         human_time_cap, slots))
+                                         human_time_cap, slots, claim))
     try:
         queue = iter(enumerate(cases))
         running = {}
