@@ -105,6 +105,14 @@ def test_shipped_training_logs_are_kept_as_curves():
         "cadrl", "lstm_rl", "sarl", "sarl_om", "ib", "scr"}
 
 
+@pytest.mark.parametrize("path", ["sweeps/paper_seeds.carried/sarl/seed1/checkpoint.pt",
+                                  "sweeps/paper_seeds.carried/scr/seed2/checkpoint.pt.part001"])
+def test_the_checkpoints_a_sweep_carries_are_not_ignored(path):
+    if _git("rev-parse", "--is-inside-work-tree") is None:
+        pytest.skip("not a git checkout")
+    assert _git("check-ignore", "-q", "--no-index", path) is None, path
+
+
 @pytest.mark.parametrize("path", ["runs/sarl/checkpoint.pt", "checkpoints/scr/checkpoint.pt",
                                   "somewhere/memory_00000042.npz",
                                   "somewhere/validated/policy_01000.pt",
