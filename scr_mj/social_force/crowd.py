@@ -149,6 +149,19 @@ def _desired_velocities(pos, goal, vpref, active, rho, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _braked(fx, fy, vx, vy, vmax, h):
+    """The acceleration (fx, fy) plus the speed cap's braking of a human moving at (vx, vy)
+    faster than ``vmax``: ``-(|v| - vmax) v / (|v| h)``, back to ``vmax`` within one physics
+    step ``h``."""
+    speed = math.hypot(vx, vy)
+    if speed > vmax:
+        brake = (speed - vmax) / (speed * h)
+        fx -= brake * vx
+        fy -= brake * vy
+    return fx, fy
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _sfm_controls(vel, vpref, active, terms, factor, h, mass, out):
     """(B, H, 2) actuator forces (N): mass times the sum of the force terms, plus the braking
     of a human faster than ``factor * v0`` within one physics step ``h``."""
@@ -163,14 +176,7 @@ def _sfm_controls(vel, vpref, active, terms, factor, h, mass, out):
             for t in range(N_TERMS):
                 fx += terms[s, i, t, 0]
                 fy += terms[s, i, t, 1]
-            vx = vel[s, i, 0]
-            vy = vel[s, i, 1]
-            speed = math.hypot(vx, vy)
-            vmax = factor * vpref[s, i]
-            if speed > vmax:
-                brake = (speed - vmax) / (speed * h)
-                fx -= brake * vx
-                fy -= brake * vy
+            fx, fy = _braked(fx, fy, vel[s, i, 0], vel[s, i, 1], factor * vpref[s, i], h)
             out[s, i, 0] = mass * fx
             out[s, i, 1] = mass * fy
 
@@ -204,14 +210,7 @@ def _hsfm_controls(vel, vpref, active, world, angular, factor, h, mass, inertia,
                 continue
             fx = world[s, i, 0]
             fy = world[s, i, 1]
-            vx = vel[s, i, 0]
-            vy = vel[s, i, 1]
-            speed = math.hypot(vx, vy)
-            vmax = factor * vpref[s, i]
-            if speed > vmax:
-                brake = (speed - vmax) / (speed * h)
-                fx -= brake * vx
-                fy -= brake * vy
+            fx, fy = _braked(fx, fy, vel[s, i, 0], vel[s, i, 1], factor * vpref[s, i], h)
             out[s, i, 0] = mass * fx
             out[s, i, 1] = mass * fy
             out[s, i, 2] = inertia * angular[s, i]
